@@ -13,7 +13,9 @@ trained on and on the 4WDEV of seed 001 they never saw (front overlay + rear ste
 controller; AnalyticFourWS with the 4WDEV's yaw moment is added as a reference row). All
 episodes of a controller on a vehicle run in one batched vector env.
 
-Writes into ``--out`` (default reports/benchmark/): ``report.md`` (tables per maneuver, best
+Writes into ``--out`` (default ``runs/benchmark/``, untracked: running the benchmark never
+changes the checkout; ``--out reports/benchmark`` regenerates the committed report on
+purpose): ``report.md`` (tables per maneuver, best
 marked, figures, goal summary, plain statements where an agent is worse than
 AnalyticFourWS), ``results.json`` (schema: ``results.schema.json``, written alongside),
 PNG phase portraits and time histories, the seed 000 demonstration and, when available, the
@@ -29,7 +31,7 @@ import math
 import platform
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -168,6 +170,16 @@ def _versions() -> dict[str, str]:
     return out
 
 
+def portable_path(path: Path) -> str:
+    """``path`` as written in reports: relative to the working directory when inside it (the
+    checkout), else its last two parts; never a machine's absolute path."""
+    p = Path(path).resolve()
+    try:
+        return p.relative_to(Path.cwd().resolve()).as_posix()
+    except ValueError:
+        return Path(*p.parts[-2:]).as_posix()
+
+
 def discover_agents(extra: Sequence[str], include_shipped: bool) -> dict[str, Path]:
     agents: dict[str, Path] = {}
     if include_shipped and PRETRAINED.exists():
@@ -183,27 +195,34 @@ def discover_agents(extra: Sequence[str], include_shipped: bool) -> dict[str, Pa
     return agents
 
 
-def _policy_factory(name: str, path: Path | None) -> Callable[[str, str], Any]:
-    if name == "PassiveFWS":
-        return lambda veh, act: PassiveFWS(veh, act)
-    if name.startswith("AnalyticFourWS"):
-        return lambda veh, act: AnalyticFourWS(veh, act)
-    from agents.policies import load_policy
+class EvalController:
+    """A controller of the benchmark: its policy for a vehicle and the env it runs in (an
+    agent's env stack carries its training wrappers and residual base)."""
 
-    assert path is not None
-    cache: dict[tuple[str, str], Any] = {}
+    def __init__(self, name: str, path: Path | None = None) -> None:
+        self.name = name
+        self.agent: Any = None
+        if name not in ("PassiveFWS",) and not name.startswith("AnalyticFourWS"):
+            from agents.policies import load_agent
 
-    def make(veh: str, act: str) -> Any:
-        if (veh, act) not in cache:  # residual agents build their base for this vehicle
-            cache[(veh, act)] = load_policy(path, name=name, vehicle=veh, actuators=act)
-        return cache[(veh, act)]
+            assert path is not None
+            self.agent = load_agent(path, name=name)
 
-    make("sedan", "front_rear")  # fail early on a bad path
-    return make
+    def policy(self, vehicle: Any, actuators: str) -> Any:
+        if self.agent is not None:
+            return self.agent.policy
+        if self.name == "PassiveFWS":
+            return PassiveFWS(vehicle, actuators)
+        return AnalyticFourWS(vehicle, actuators)
+
+    def make_env(self, num_envs: int, **env_kwargs: Any) -> Any:
+        if self.agent is not None:
+            return self.agent.make_env(num_envs, **env_kwargs)
+        return FourWSVectorEnv(num_envs, **env_kwargs)
 
 
 def run_controller(
-    make_policy: Callable[[str, str], Any],
+    ctrl: EvalController,
     vehicle: str,
     actuators: str,
     scenarios: Sequence[str],
@@ -212,8 +231,8 @@ def run_controller(
     """All (scenario, seed) episodes of one controller on one vehicle, in one vector env."""
     names = [s for s in scenarios for _ in seeds]
     keys = [int(sd) for _ in scenarios for sd in seeds]
-    env = FourWSVectorEnv(len(names), vehicle=vehicle, scenario=names, actuators=actuators)
-    roll = rollout(make_policy(vehicle, actuators), env, seed=keys)
+    env = ctrl.make_env(len(names), vehicle=vehicle, scenario=names, actuators=actuators)
+    roll = rollout(ctrl.policy(vehicle, actuators), env, seed=keys)
     veh = load_vehicle(vehicle)
     rows = []
     first: dict[str, dict[str, np.ndarray]] = {}
@@ -486,7 +505,10 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--agent", action="append", default=[], help="SB3 model dir/zip or RLlib export (.pt); repeatable")
     ap.add_argument("--no-shipped", action="store_true", help="skip agents/pretrained/")
-    ap.add_argument("--out", type=Path, default=Path("reports/benchmark"))
+    ap.add_argument(
+        "--out", type=Path, default=Path("runs/benchmark"),
+        help="output directory (default runs/benchmark, untracked; reports/benchmark is the committed report)",
+    )
     ap.add_argument("--seeds", type=int, default=3, help="sensor-noise seeds per maneuver")
     ap.add_argument("--scenarios", nargs="+", default=list(EVALUATION_SCENARIOS))
     ap.add_argument("--vehicles", nargs="+", default=list(VEHICLES), choices=list(VEHICLES))
@@ -512,11 +534,11 @@ def main(argv: list[str] | None = None) -> int:
     scenarios = [s for s in args.scenarios if s != "straight"]
     all_scen = [*scenarios, "straight"]
     controllers = [{"name": n, "kind": "baseline", "path": None} for n in BASELINES]
-    controllers += [{"name": n, "kind": "agent", "path": str(p)} for n, p in agents.items()]
+    controllers += [{"name": n, "kind": "agent", "path": portable_path(p)} for n, p in agents.items()]
     tasks: list[tuple[str, str, str, Path | None]] = []
     for veh in args.vehicles:
         for c in controllers:
-            tasks.append((c["name"], veh, "front_rear", Path(c["path"]) if c["path"] else None))
+            tasks.append((c["name"], veh, "front_rear", agents.get(c["name"])))
         if load_vehicle(veh).has_yaw_moment:
             tasks.append(("AnalyticFourWS+Mz", veh, "front_rear_yaw", None))
     if any(t[0] == "AnalyticFourWS+Mz" for t in tasks):
@@ -524,15 +546,15 @@ def main(argv: list[str] | None = None) -> int:
     rows: list[dict[str, Any]] = []
     table: dict[tuple[str, str, str], dict[str, Any]] = {}
     episodes: dict[tuple[str, str], dict[str, dict[str, np.ndarray]]] = {}
-    factories: dict[str, Callable[[str, str], Any]] = {}
+    ctrls: dict[str, EvalController] = {}
     for name, veh, act, path in tqdm(tasks, desc="benchmark", unit="controller x vehicle"):
-        if name not in factories:
+        if name not in ctrls:
             try:
-                factories[name] = _policy_factory(name, path)
+                ctrls[name] = EvalController(name, path)
             except (ValueError, OSError) as exc:
                 print(f"error: cannot load agent {name} from {path}: {exc}", file=sys.stderr)
                 return 2
-        res, first = run_controller(factories[name], veh, act, all_scen, seeds)
+        res, first = run_controller(ctrls[name], veh, act, all_scen, seeds)
         for r in res:
             rows.append({"controller": name, **r})
             table[(name, veh, r["scenario"])] = r["metrics"]

@@ -5,6 +5,17 @@ out), including the observation normalization they were trained with.
     policy = load_policy("runs/.../best/model.zip")           # or a model file next to its stats
     action, _ = policy.predict(obs)
 
+    agent = load_agent("agents/pretrained/ppo_residual_sedan")   # policy + its env stack
+    env = agent.make_env(64, vehicle="4wdev", scenario="fmvss126_swd")  # wrappers as trained
+    rollout(agent.policy, env, seed=0)
+
+An agent trained with Gymnasium wrappers (observation, reward, residual) acts on the
+observations of its env stack: :func:`load_agent` rebuilds that stack (its ``make_env``)
+from the training config, and the benchmark evaluates every agent through it.
+:func:`load_policy` returns a policy on FourWS-v0's own observation (a residual agent is
+composed with its AnalyticFourWS base by the same formula); it refuses agents whose
+wrappers change the observation.
+
 A directory or model file of an RLlib agent exported with ``python -m agents.rllib_policy
 export`` (a ``.pt`` file) is loaded through :mod:`agents.rllib_policy`.
 """
@@ -19,7 +30,7 @@ import numpy as np
 
 from fourws_gym.mirror import MirrorSymmetricPolicy
 
-__all__ = ["NormalizedPolicy", "load_policy", "save_normalization"]
+__all__ = ["Agent", "NormalizedPolicy", "load_agent", "load_policy", "save_normalization"]
 
 ALGOS = ("ppo", "sac")
 
@@ -107,13 +118,90 @@ def _sniff_algo(path: Path) -> str:
     return "sac" if "sac" in policy_class.lower() else "ppo"
 
 
+class Agent:
+    """A trained agent: its policy and the env stack it was trained on.
+
+    :param name: label for reports
+    :param policy: the policy (SB3 ``predict``) on the observations of :meth:`make_env`'s env
+        (mirror-symmetric when the training config says so)
+    :param config: the training config (``None`` for an agent without one: no wrappers)
+    """
+
+    def __init__(self, name: str, policy: Any, config: Any) -> None:
+        self.name = name
+        self.policy = policy
+        self.config = config
+
+    def make_env(self, num_envs: int, autoreset_mode: Any = None, **env_kwargs: Any) -> Any:
+        """An evaluation vector env (NEXT_STEP autoreset by default) with the agent's reward,
+        wrappers and residual base, for the FourWS-v0 arguments ``env_kwargs`` (vehicle,
+        scenario lists, actuators...; the rest of the training ``env_kwargs`` apply: sensors,
+        EKF, friction estimator, ...)."""
+        from gymnasium.vector import AutoresetMode
+
+        from agents.envs import make_vec_env
+
+        mode = AutoresetMode.NEXT_STEP if autoreset_mode is None else autoreset_mode
+        if self.config is None:
+            return make_vec_env(num_envs, env_kwargs, autoreset_mode=mode)
+        drop = ("scenario", "randomize_vehicle", "curriculum")
+        base = {k: v for k, v in self.config.env_kwargs.items() if k not in drop}
+        return make_vec_env(
+            num_envs, {**base, **env_kwargs}, self.config.wrappers, self.config.reward,
+            self.config.residual_scale, mode,
+        )
+
+    def predict(
+        self, observation: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        return self.policy.predict(observation, state=state, episode_start=episode_start, deterministic=deterministic)
+
+
+def _train_config(config: dict[str, Any], where: str) -> Any:
+    from agents.train import TrainConfig
+    from fourws_gym.config import from_dict
+
+    return from_dict(TrainConfig, config, where) if config else None
+
+
+def load_agent(path: str | Path, symmetric: bool | None = None, name: str | None = None) -> Agent:
+    """Load a trained agent (SB3 zip with its normalization and training config, or an
+    exported RLlib ``.pt``) with the env stack it was trained on.
+
+    :param path: directory or model file
+    :param symmetric: wrap in :class:`~fourws_gym.mirror.MirrorSymmetricPolicy` (None: as
+        the training config says)
+    :param name: label (default: the directory name)
+    """
+    path = Path(path)
+    from agents.rllib_policy import is_rllib_agent
+
+    if not (path / "model.zip").exists() and is_rllib_agent(path):
+        from agents.rllib_policy import load_rllib_policy
+
+        policy: Any = load_rllib_policy(path)
+        if symmetric:
+            policy = MirrorSymmetricPolicy(policy)
+        return Agent(name or path.stem, policy, None)
+    from stable_baselines3 import PPO, SAC
+
+    model_path, norm_path, algo, config = _find_model(path)
+    cls = {"ppo": PPO, "sac": SAC}[algo]
+    model = cls.load(model_path, device="cpu")
+    norm = json.loads(norm_path.read_text()) if norm_path else None
+    policy = NormalizedPolicy(model, norm, name or model_path.parent.name)
+    if symmetric if symmetric is not None else bool(config.get("symmetric", False)):
+        policy = MirrorSymmetricPolicy(policy)
+    return Agent(name or model_path.parent.name, policy, _train_config(config, str(model_path.parent)))
+
+
 def load_policy(
     path: str | Path, symmetric: bool | None = None, name: str | None = None,
     vehicle: str | None = None, actuators: str | None = None,
 ) -> Any:
-    """Load an agent (SB3 zip with its normalization, or an exported RLlib ``.pt``) as it was
-    trained and validated: mirror-symmetric and/or residual on AnalyticFourWS as its
-    ``config.yaml`` says.
+    """Load an agent as a policy on FourWS-v0's own observation, as it was trained and
+    validated: mirror-symmetric and/or residual on AnalyticFourWS as its ``config.yaml``
+    says (agents with observation-changing wrappers: use :func:`load_agent`).
 
     :param path: directory or model file
     :param symmetric: wrap in :class:`~fourws_gym.mirror.MirrorSymmetricPolicy` (None: as
@@ -123,33 +211,22 @@ def load_policy(
         (default: the training vehicle)
     :param actuators: residual agents: the actuator mode of that base (default: training's)
     """
-    path = Path(path)
-    config: dict[str, Any] = {}
-    from agents.rllib_policy import is_rllib_agent
-
-    if not (path / "model.zip").exists() and is_rllib_agent(path):
-        from agents.rllib_policy import load_rllib_policy
-
-        policy: Any = load_rllib_policy(path)
-    else:
-        from stable_baselines3 import PPO, SAC
-
-        model_path, norm_path, algo, config = _find_model(path)
-        cls = {"ppo": PPO, "sac": SAC}[algo]
-        model = cls.load(model_path, device="cpu")
-        norm = json.loads(norm_path.read_text()) if norm_path else None
-        policy = NormalizedPolicy(model, norm, name or model_path.parent.name)
-    if symmetric if symmetric is not None else bool(config.get("symmetric", False)):
-        policy = MirrorSymmetricPolicy(policy)
-    scale = float(config.get("residual_scale", 0.0) or 0.0)
-    if scale > 0:
+    agent = load_agent(path, symmetric, name)
+    cfg = agent.config
+    if cfg is None:
+        return agent.policy
+    if cfg.wrappers:
+        raise ValueError(
+            f"{path}: the agent was trained with wrappers {[w.entry_point for w in cfg.wrappers]}; "
+            "load it with agents.policies.load_agent and evaluate it on agent.make_env(...)"
+        )
+    if cfg.residual_scale > 0:
         from fourws_gym.controllers import AnalyticFourWS
         from fourws_gym.controllers.residual import ResidualPolicy
 
-        env_kwargs = config.get("env_kwargs", {})
         base = AnalyticFourWS(
-            vehicle or env_kwargs.get("vehicle") or "sedan",
-            actuators or env_kwargs.get("actuators", "front_rear"),
+            vehicle or cfg.env_kwargs.get("vehicle") or "sedan",
+            actuators or cfg.env_kwargs.get("actuators", "front_rear"),
         )
-        policy = ResidualPolicy(base, policy, scale)
-    return policy
+        return ResidualPolicy(base, agent.policy, cfg.residual_scale)
+    return agent.policy

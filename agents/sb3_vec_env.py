@@ -1,10 +1,15 @@
-"""stable-baselines3 VecEnv over FourWS-v0's native batched core (no per-env Python loop).
+"""A stable-baselines3 VecEnv over any Gymnasium vector env with SAME_STEP autoreset.
 
 SB3 expects same-step autoreset: when a sub-env ends, ``step`` returns the first observation
 of its next episode and puts the last one in ``infos[i]["terminal_observation"]`` (with
-``"TimeLimit.truncated"`` for time-outs). This adapter calls the batched kernel directly and
-resets the ended sub-envs in the same call; episode sequences per sub-env are exactly those of
-``FourWSVectorEnv`` / ``FourWSEnv`` with the same seeds.
+``"TimeLimit.truncated"`` for time-outs). Gymnasium's ``AutoresetMode.SAME_STEP`` is that
+contract (``info["final_obs"]``, ``info["final_info"]``), so this adapter only changes the
+container types: it never reaches into the env, and every Gymnasium wrapper on the vector
+env (reward, observation, action, residual) is what SB3 trains on.
+
+    venv = gym.make_vec("FourWS-v0", num_envs=64, vectorization_mode="vector_entry_point",
+                        autoreset_mode=AutoresetMode.SAME_STEP)
+    env = Sb3VecEnv(venv, seed=0)
 """
 
 from __future__ import annotations
@@ -14,46 +19,33 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvStepReturn
 
-from fourws_gym.envs import kernel as K
-from fourws_gym.envs.fourws_env import check_action
-from fourws_gym.envs.vector_env import FourWSVectorEnv
-
-__all__ = ["FourWSSb3VecEnv"]
-
-# the info keys passed to SB3 each step (what the training callbacks log)
-STEP_INFO_KEYS = ("cost", "yaw_rate", "yaw_rate_ref", "yaw_rate_max", "beta")
+__all__ = ["Sb3VecEnv"]
 
 
-class FourWSSb3VecEnv(VecEnv):
-    """SB3 VecEnv of ``num_envs`` FourWS-v0 environments.
+class Sb3VecEnv(VecEnv):
+    """SB3 VecEnv view of a Gymnasium ``VectorEnv`` in SAME_STEP autoreset mode.
 
-    :param num_envs: number of sub-envs
-    :param seed: sub-env i is seeded ``seed + i``
-    :param residual_scale: > 0: the agent's action is a residual on top of AnalyticFourWS,
-        applied action = clip(analytic(obs) + residual_scale * action, -1, 1)
-    :param env_kwargs: FourWSEnv constructor arguments
+    :param env: the vector env (wrappers included)
+    :param seed: first reset seed: an int s (sub-env i gets s + i) or None
+    :param info_keys: the per-sub-env info keys passed to SB3 each step (None: every key
+        whose value is an array with one entry per sub-env; fewer keys are faster)
     """
 
-    def __init__(self, num_envs: int, seed: int = 0, residual_scale: float = 0.0, **env_kwargs: Any) -> None:
-        self.venv = FourWSVectorEnv(num_envs, **env_kwargs)
-        self.residual_scale = float(residual_scale)
-        self._base: Any = None
-        if self.residual_scale > 0:
-            from fourws_gym.controllers import AnalyticFourWS
-
-            self._base = AnalyticFourWS.from_env(self.venv)
-        self._last_obs: np.ndarray | None = None
-        super().__init__(
-            num_envs, self.venv.single_observation_space, self.venv.single_action_space
-        )
-        self.core = self.venv.core
-        self._seed = int(seed)
+    def __init__(self, env: VectorEnv, seed: int | None = None, info_keys: Sequence[str] | None = None) -> None:
+        mode = env.metadata.get("autoreset_mode")
+        if mode != AutoresetMode.SAME_STEP:
+            raise ValueError(
+                f"Sb3VecEnv needs a vector env with autoreset_mode=AutoresetMode.SAME_STEP, got {mode!r}"
+            )
+        self.venv = env
+        super().__init__(env.num_envs, env.single_observation_space, env.single_action_space)
+        self._seed = seed
         self._seeded = False
         self._actions: np.ndarray | None = None
-        self._no_reset = np.zeros(num_envs, dtype=np.bool_)
-        self._cols = [K.INFO_NAMES.index(k) for k in STEP_INFO_KEYS]
+        self.info_keys = None if info_keys is None else tuple(info_keys)
         self.render_mode = None
 
     def seed(self, seed: int | None = None) -> Sequence[int | None]:  # type: ignore[override]
@@ -63,44 +55,47 @@ class FourWSSb3VecEnv(VecEnv):
         return [None] * self.num_envs
 
     def reset(self) -> np.ndarray:
-        if not self._seeded:
-            obs, _ = self.venv.reset(seed=self._seed)
-            self._seeded = True
+        if not self._seeded and self._seed is not None:
+            obs, info = self.venv.reset(seed=self._seed)
         else:
-            obs, _ = self.venv.reset()
-        self._last_obs = obs
-        return obs
+            obs, info = self.venv.reset()
+        self._seeded = True
+        self.reset_infos = self._split(info)
+        return np.asarray(obs)
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = actions
 
     def step_wait(self) -> VecEnvStepReturn:
         assert self._actions is not None
-        core = self.core
-        a = check_action(self._actions, self.venv._n_act, self.num_envs)
-        if self._base is not None:
-            from fourws_gym.controllers.residual import compose_residual
-
-            base, _ = self._base.predict(self._last_obs)
-            a = compose_residual(base, a, self.residual_scale).astype(np.float64)
-        core.step(a, self._no_reset)
-        obs = core.obs.astype(np.float32)
-        rew = core.reward.astype(np.float32)
-        terminated = core.terminated.copy()
-        truncated = core.truncated.copy()
-        done = terminated | truncated
-        vals = core.info[:, self._cols].tolist()
-        infos: list[dict[str, Any]] = [dict(zip(STEP_INFO_KEYS, row)) for row in vals]
+        obs, rew, terminated, truncated, info = self.venv.step(self._actions)
+        obs = np.asarray(obs)
+        done = np.logical_or(terminated, truncated)
+        infos = self._split(info)
         if done.any():
-            idx = np.flatnonzero(done)
-            for i in idx:
-                infos[i]["terminal_observation"] = obs[i].copy()
+            final = info.get("final_obs")
+            for i in np.flatnonzero(done):
+                infos[i]["terminal_observation"] = np.asarray(final[i]) if final is not None else obs[i]
                 infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
-            core.episode[done] += 1
-            core.reset(done)
-            obs[idx] = core.obs[idx].astype(np.float32)
-        self._last_obs = obs
-        return obs, rew, done, infos
+        return obs, np.asarray(rew, dtype=np.float32), done, infos
+
+    def _split(self, info: dict[str, Any]) -> list[dict[str, Any]]:
+        """Gymnasium's dict of arrays -> SB3's list of per-sub-env dicts."""
+        n = self.num_envs
+        keys = self.info_keys
+        if keys is None:
+            keys = tuple(
+                k for k, v in info.items()
+                if not k.startswith("_") and k not in ("final_obs", "final_info")
+                and isinstance(v, np.ndarray) and v.shape[:1] == (n,)
+            )
+        cols = [(k, info[k]) for k in keys if k in info]
+        out: list[dict[str, Any]] = [{} for _ in range(n)]
+        for k, v in cols:
+            vals = v.tolist() if v.ndim == 1 else list(v)
+            for i in range(n):
+                out[i][k] = vals[i]
+        return out
 
     def close(self) -> None:
         self.venv.close()
@@ -115,7 +110,14 @@ class FourWSSb3VecEnv(VecEnv):
         return [getattr(self.venv, method_name)(*args, **kwargs)] * len(self._idx(indices))
 
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: Any = None) -> list[bool]:
-        return [False] * len(self._idx(indices))
+        wrapped = False
+        env: Any = self.venv
+        while env is not None:
+            if isinstance(env, wrapper_class):
+                wrapped = True
+                break
+            env = getattr(env, "env", None)
+        return [wrapped] * len(self._idx(indices))
 
     def _idx(self, indices: Any) -> list[int]:
         if indices is None:

@@ -29,8 +29,8 @@ import numpy as np
 import fourws_gym  # noqa: F401  (registers the envs)
 from fourws_gym.params import EKFParams, load_vehicle
 from fourws_gym.physics import layout as L
-from fourws_gym.physics.ekf import _ekf_batch
-from fourws_gym.physics.vehicle import _step_batch
+from fourws_gym.physics.ekf import ekf_batch
+from fourws_gym.physics.vehicle import step_batch
 
 
 def _median_rate(fn: Callable[[], int], repeats: int, min_time: float) -> float:
@@ -75,10 +75,10 @@ def physics_rate(n: int, repeats: int, min_time: float) -> float:
 
     def run() -> int:
         for _ in range(steps):
-            _step_batch(x, act, cmd, dfd, vt, ap, mu, p, 0.01, 1, out)
+            step_batch(x, act, cmd, dfd, vt, ap, mu, p, 0.01, 1, out)
             z[:, 0] = out[:, L.O_AY]
             z[:, 1] = x[:, L.X_R]
-            _ekf_batch(xh, P, u, u, z, mu, p, q, rr, 0.01)
+            ekf_batch(xh, P, u, u, z, mu, p, q, rr, 0.01)
         return steps * n
 
     return _median_rate(run, repeats, min_time)

@@ -3,10 +3,14 @@
     python -m agents.train --config configs/train/ppo.yaml [--seed 1] [--total-timesteps N]
     python -m agents.train --resume runs/FourWS-v0__ppo__0__20261212-183000
 
-Read top to bottom: config (validated before anything runs) -> run directory -> env
-(FourWS-v0's native batched core behind an SB3 VecEnv, VecMonitor, VecNormalize) -> model ->
-callbacks (checkpoints, validation, envelope-cost and tracking logs) -> learn -> final model
-and learning curve.
+Read top to bottom: config (validated before anything runs) -> run directory -> env (the
+run's env stack of :mod:`agents.envs`: FourWS-v0's native vector env in SAME_STEP autoreset
+mode with the run's reward, the user's Gymnasium wrappers and, for a residual agent,
+:class:`fourws_gym.wrappers.ResidualAction`; then SB3's generic VecEnv view, VecMonitor,
+VecNormalize) -> model -> callbacks (checkpoints, validation, envelope-cost and tracking
+logs) -> learn -> final model and learning curve. Validation and the evaluation of the
+trained agent build the same env stack, so a wrapper changes what is trained and what is
+measured alike.
 
 Run directory ``runs/<env>__<algo>__<seed>__<time>/``: ``config.yaml`` (resolved), ``tb/``
 (TensorBoard: rollout rewards, envelope cost, tracking error, validation), ``checkpoints/``
@@ -21,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import dataclasses
 import inspect
 import json
 import os
@@ -35,7 +38,8 @@ from typing import Any, Literal
 import numpy as np
 import yaml
 
-from fourws_gym.config import check_range, from_dict, to_dict
+from agents.envs import EntryPoint
+from fourws_gym.config import check_range, from_dict, merge, read_yaml, to_dict
 
 VALIDATION_SEED = 20_000
 
@@ -55,11 +59,18 @@ class TrainConfig:
     :param eval_interval: steps between validations
     :param eval_seeds: validation batches; batch s holds ``eval_episodes`` fixed episodes
     :param eval_episodes: episodes per validation batch
-    :param symmetric: evaluate (and ship) the policy wrapped mirror-symmetric
+    :param symmetric: evaluate (and ship) the policy wrapped mirror-symmetric (needs
+        FourWS-v0's own observation: no observation-changing wrapper)
     :param residual_scale: 0: the agent commands the actuators; > 0: it learns a residual on
         top of AnalyticFourWS, applied action = clip(analytic + residual_scale * action, -1, 1)
+        (:class:`fourws_gym.wrappers.ResidualAction`)
     :param policy: SB3 policy class name
     :param env_kwargs: FourWSEnv constructor arguments
+    :param reward: a reward replacing the default (``entry_point: "module:Class"``,
+        ``kwargs``); None: the default StabilityReward (weights in ``env_kwargs.reward_weights``)
+    :param wrappers: Gymnasium wrappers applied to the training, validation and evaluation
+        envs, in order (``entry_point``, ``kwargs``; single-env wrappers before vector ones)
+    :param info_keys: info keys passed to SB3 per step (the callbacks need the defaults)
     :param algo_kwargs: SB3 constructor arguments of ``algo`` (their exact names)
     """
 
@@ -78,6 +89,9 @@ class TrainConfig:
     residual_scale: float = 0.0
     policy: str = "MlpPolicy"
     env_kwargs: dict[str, Any] = field(default_factory=dict)
+    reward: EntryPoint | None = None
+    wrappers: tuple[EntryPoint, ...] = ()
+    info_keys: tuple[str, ...] = ("cost", "yaw_rate", "yaw_rate_ref", "yaw_rate_max", "beta")
     algo_kwargs: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -85,16 +99,21 @@ class TrainConfig:
             raise ValueError(f"env_id={self.env_id!r} is not supported; valid: ['FourWS-v0']")
         if self.algo not in ("ppo", "sac"):
             raise ValueError(f"algo={self.algo!r} is not valid; valid: ['ppo', 'sac']")
-        check_range("total_timesteps", self.total_timesteps, 1, 1.0e9)
+        check_range("total_timesteps", self.total_timesteps, 1, 1.0e10)
         check_range("n_envs", self.n_envs, 1, 65536)
         check_range("seed", self.seed, 0, 2**31)
         check_range("torch_threads", self.torch_threads, 1, 256)
-        check_range("checkpoint_interval", self.checkpoint_interval, 1, 1.0e9)
-        check_range("eval_interval", self.eval_interval, 1, 1.0e9)
+        check_range("checkpoint_interval", self.checkpoint_interval, 1, 1.0e10)
+        check_range("eval_interval", self.eval_interval, 1, 1.0e10)
         check_range("eval_episodes", self.eval_episodes, 1, 4096)
         check_range("residual_scale", self.residual_scale, 0.0, 2.0)
         if self.policy not in ("MlpPolicy",):
             raise ValueError(f"policy={self.policy!r} is not valid; valid: ['MlpPolicy']")
+        for k in ("vehicle", "scenario"):
+            if isinstance(self.env_kwargs.get(k), list):
+                raise ValueError(f"env_kwargs.{k}: training takes one {k}, not a list")
+        if "reward" in self.env_kwargs:
+            raise ValueError("env_kwargs.reward: give a custom reward as the top-level `reward` key")
 
 
 def _algo_class(algo: str) -> Any:
@@ -106,41 +125,22 @@ def _algo_class(algo: str) -> Any:
 def load_config(path: str | Path, overrides: dict[str, Any] | None = None) -> TrainConfig:
     """Load and fully validate a training config (before anything is trained).
 
-    Checks: known keys and types (TrainConfig), ``algo_kwargs`` names against the SB3
-    constructor, ``env_kwargs`` by building the env once.
+    Checks: known keys, types and ranges (TrainConfig, :mod:`fourws_gym.config`),
+    ``algo_kwargs`` names against the SB3 constructor, ``env_kwargs``, reward and wrappers by
+    building the env stack once.
+
+    :param path: the YAML file
+    :param overrides: values replacing the file's (None values are ignored; nested dicts merge)
     """
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise ValueError(f"{path}: cannot read config: {exc}") from exc
+    data = read_yaml(path)
     if not isinstance(data, dict):
         raise ValueError(f"{path}: expected a mapping at the top level")
-    data.update({k: v for k, v in (overrides or {}).items() if v is not None})
-    fields = {f.name: f for f in dataclasses.fields(TrainConfig)}
-    unknown = sorted(set(data) - set(fields))
-    if unknown:
-        raise ValueError(f"{path}: unknown key(s) {unknown}; valid keys: {sorted(fields)}")
-    required = [
-        n for n, f in fields.items() if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
-    ]  # type: ignore[misc]
-    missing = sorted(set(required) - set(data))
-    if missing:
-        raise ValueError(f"{path}: missing key(s) {missing}")
-    full = {n: data[n] if n in data else _default(f) for n, f in fields.items()}
-    for key in ("env_kwargs", "algo_kwargs"):
-        if not isinstance(full[key], dict):
-            raise ValueError(f"{path}: {key}={full[key]!r} must be a mapping")
-    cfg = from_dict(TrainConfig, full, str(path))
+    data = merge(data, {k: v for k, v in (overrides or {}).items() if v is not None})
+    cfg = from_dict(TrainConfig, data, str(path))
     _check_algo_kwargs(cfg, str(path))
-    _check_env_kwargs(cfg, str(path))
+    _check_env(cfg, str(path))
     return cfg
-
-
-def _default(f: dataclasses.Field) -> Any:  # type: ignore[type-arg]
-    if f.default is not dataclasses.MISSING:
-        return f.default
-    return f.default_factory()  # type: ignore[misc]
 
 
 def _check_algo_kwargs(cfg: TrainConfig, where: str) -> None:
@@ -161,15 +161,26 @@ def _check_algo_kwargs(cfg: TrainConfig, where: str) -> None:
             )
 
 
-def _check_env_kwargs(cfg: TrainConfig, where: str) -> None:
-    from fourws_gym.envs import FourWSEnv
+def _check_env(cfg: TrainConfig, where: str) -> None:
+    from agents.envs import make_vec_env
 
     if "render_mode" in cfg.env_kwargs:
         raise ValueError(f"{where}: env_kwargs.render_mode is not allowed in training")
     try:
-        FourWSEnv(**cfg.env_kwargs)
+        env = make_vec_env(1, cfg.env_kwargs, cfg.wrappers, cfg.reward, cfg.residual_scale)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{where}: env_kwargs: {exc}") from exc
+        what = "env_kwargs" if not (cfg.reward or cfg.wrappers) else "env_kwargs/reward/wrappers"
+        raise ValueError(f"{where}: {what}: {exc}") from exc
+    if cfg.symmetric:
+        from fourws_gym.spec import FOURWS_OBS
+
+        shape = env.single_observation_space.shape
+        if shape != (len(FOURWS_OBS),):
+            raise ValueError(
+                f"{where}: symmetric: true needs FourWS-v0's observation of {len(FOURWS_OBS)} components; "
+                f"the wrappers make it {shape}: set symmetric: false"
+            )
+    env.close()
 
 
 # ---- run directory ------------------------------------------------------------------------
@@ -191,14 +202,29 @@ def write_config(cfg: TrainConfig, run: Path) -> None:
     (run / "config.yaml").write_text(yaml.safe_dump(d, sort_keys=False))
 
 
+def make_env(cfg: TrainConfig, num_envs: int, autoreset_mode: Any = None, **env_overrides: Any) -> Any:
+    """The run's Gymnasium env stack (:func:`agents.envs.make_vec_env`) with ``num_envs``
+    sub-envs; ``env_overrides`` replace ``env_kwargs`` entries (evaluation: vehicle,
+    scenario lists)."""
+    from gymnasium.vector import AutoresetMode
+
+    from agents.envs import make_vec_env
+
+    mode = AutoresetMode.NEXT_STEP if autoreset_mode is None else autoreset_mode
+    kwargs = {**cfg.env_kwargs, **env_overrides}
+    return make_vec_env(num_envs, kwargs, cfg.wrappers, cfg.reward, cfg.residual_scale, mode)
+
+
 def build_env(cfg: TrainConfig, seed_offset: int = 0) -> Any:
+    """The training env: the run's env stack (SAME_STEP autoreset) as an SB3 VecEnv, with
+    VecMonitor and (optionally) VecNormalize."""
+    from gymnasium.vector import AutoresetMode
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    from agents.sb3_vec_env import FourWSSb3VecEnv
+    from agents.sb3_vec_env import Sb3VecEnv
 
-    env: Any = FourWSSb3VecEnv(
-        cfg.n_envs, seed=cfg.seed + seed_offset, residual_scale=cfg.residual_scale, **cfg.env_kwargs
-    )
+    venv = make_env(cfg, cfg.n_envs, AutoresetMode.SAME_STEP)
+    env: Any = Sb3VecEnv(venv, seed=cfg.seed + seed_offset, info_keys=cfg.info_keys)
     env = VecMonitor(env)
     if cfg.vec_normalize:
         gamma = float(cfg.algo_kwargs.get("gamma", 0.99))
@@ -357,11 +383,11 @@ def make_callbacks(cfg: TrainConfig, run: Path, env: Any) -> Any:
 
 
 def validate(model: Any, env: Any, cfg: TrainConfig) -> dict[str, float]:
-    """Deterministic policy on the fixed validation episodes."""
+    """Deterministic policy on the fixed validation episodes (random curriculum, seeds
+    20 000 + 1000 s + j), through the run's env stack."""
     from stable_baselines3.common.vec_env import VecNormalize
 
     from agents.policies import NormalizedPolicy
-    from fourws_gym.envs.vector_env import FourWSVectorEnv
     from fourws_gym.evaluation import rollout
     from fourws_gym.mirror import MirrorSymmetricPolicy
 
@@ -372,13 +398,14 @@ def validate(model: Any, env: Any, cfg: TrainConfig) -> dict[str, float]:
     if cfg.symmetric:
         policy = MirrorSymmetricPolicy(policy)
     keys = [VALIDATION_SEED + 1000 * s + j for s in cfg.eval_seeds for j in range(cfg.eval_episodes)]
-    venv = FourWSVectorEnv(len(keys), **cfg.env_kwargs)
-    if cfg.residual_scale > 0:
-        from fourws_gym.controllers import AnalyticFourWS
-        from fourws_gym.controllers.residual import ResidualPolicy
-
-        policy = ResidualPolicy(AnalyticFourWS.from_env(venv), policy, cfg.residual_scale)
+    venv = make_env(cfg, len(keys))
     roll = rollout(policy, venv, seed=keys)
+    venv.close()
+    return validation_metrics(roll)
+
+
+def validation_metrics(roll: Any) -> dict[str, float]:
+    """Mean reward per step, time outside S_c, spin-out rate and yaw RMSE of a rollout."""
     mask = np.arange(roll.reward.shape[0])[:, None] <= roll.length[None, :]
     mask[0] = False
     err = roll.data["yaw_rate"] - roll.data["yaw_rate_ref"]
@@ -425,8 +452,18 @@ def plot_learning_curve(run: Path) -> Path | None:
 # ---- main -------------------------------------------------------------------------------
 
 
-def train(cfg: TrainConfig, run: Path, resume_from: Path | None = None, progress_bar: bool = True) -> Path:
-    """Train (or continue) into ``run``; returns the final model directory."""
+def train(
+    cfg: TrainConfig, run: Path, resume_from: Path | None = None, progress_bar: bool = True,
+    callbacks: list[Any] | None = None,
+) -> Path:
+    """Train (or continue) into ``run``; returns the final model directory.
+
+    :param cfg: the validated config
+    :param run: the run directory (holds config.yaml)
+    :param resume_from: a checkpoint directory to continue from
+    :param progress_bar: show SB3's progress bar
+    :param callbacks: extra SB3 callbacks, run after the run's own
+    """
     import torch
     from stable_baselines3.common.vec_env import VecNormalize
 
@@ -450,7 +487,7 @@ def train(cfg: TrainConfig, run: Path, resume_from: Path | None = None, progress
     if remaining > 0:
         model.learn(
             total_timesteps=remaining,
-            callback=make_callbacks(cfg, run, env),
+            callback=[make_callbacks(cfg, run, env), *(callbacks or [])],
             reset_num_timesteps=resume_from is None,
             progress_bar=progress_bar,
             tb_log_name=cfg.algo,

@@ -13,6 +13,7 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
 
 from fourws_gym.envs.vector_env import FourWSVectorEnv
 
@@ -55,15 +56,19 @@ class Rollout:
 
 
 def rollout(
-    policy: Any, env: FourWSVectorEnv, seed: int | Sequence[int] = 0, max_steps: int = 100_000
+    policy: Any, env: VectorEnv, seed: int | Sequence[int] = 0, max_steps: int = 100_000
 ) -> Rollout:
     """Run one episode in every sub-env of ``env`` with ``policy`` (SB3 ``predict``).
 
     :param policy: deterministic policy with ``predict(obs, state, episode_start, deterministic)``
-    :param env: the vector env (its sub-envs may hold different scenarios)
+    :param env: a FourWS-v0 vector env in NEXT_STEP autoreset mode, wrapped or not (its
+        sub-envs may hold different scenarios)
     :param seed: an int s (sub-env i is seeded s + i) or one seed per sub-env
     :param max_steps: safety bound on the rollout length
     """
+    mode = env.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP)
+    if mode != AutoresetMode.NEXT_STEP:
+        raise ValueError(f"rollout needs a NEXT_STEP autoreset env (the ended step's info is recorded), got {mode!r}")
     obs, info = env.reset(seed=seed)
     n = env.num_envs
     rows: dict[str, list[np.ndarray]] = {k: [np.asarray(info[k], dtype=float).copy()] for k in RECORD_KEYS}
@@ -89,7 +94,8 @@ def rollout(
     else:
         length[~done] = max_steps
     data = {k: np.stack(v) for k, v in rows.items()}
-    return Rollout(data, np.stack(rewards), length, term_flag, env.core.dt)
+    dt = float(np.max(data["t"][1])) if len(data["t"]) > 1 else 0.01
+    return Rollout(data, np.stack(rewards), length, term_flag, dt)
 
 
 @dataclass(frozen=True)

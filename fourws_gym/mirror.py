@@ -14,7 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from fourws_gym.envs.kernel import OBS_MIRROR
+from fourws_gym.spec import FOURWS_OBS
+
+OBS_MIRROR = FOURWS_OBS.mirror_signs  # -1: flips under the mirror, +1: kept
 
 __all__ = ["MirrorSymmetricPolicy", "mirror_action", "mirror_observation"]
 

@@ -1,8 +1,10 @@
 """Frozen, validated parameter dataclasses: vehicle, tire, actuators, sensors and EKF.
 
 All values are SI (kg, m, s, rad, N). Cornering stiffnesses are positive axle values
-(DESIGN.md conventions). Presets live in ``configs/vehicles/*.yaml`` and load with
-:func:`load_vehicle`; loading is strict (see :mod:`fourws_gym.config`).
+(DESIGN.md conventions). The presets ship inside the package
+(``fourws_gym/presets/vehicles/*.yaml``, package data read with :mod:`importlib.resources`)
+and load by name with :func:`load_vehicle`, as do a user's own YAML files; loading is strict
+(see :mod:`fourws_gym.config`: every key, no unknown ones).
 
 Example::
 
@@ -13,20 +15,21 @@ Example::
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from dataclasses import dataclass, replace
+from collections.abc import Mapping
+from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
-from fourws_gym.config import check_range, load_yaml
+from fourws_gym.config import check_range, from_dict, read_yaml
 from fourws_gym.physics import layout as L
+from fourws_gym.physics.common import GRAVITY, understeer_gradient
 
-GRAVITY = 9.81  # [m/s^2]
-
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
-VEHICLE_DIR = CONFIG_DIR / "vehicles"
+PRESETS = resources.files("fourws_gym") / "presets" / "vehicles"
 
 TireModel = Literal["linear", "brush", "unitire"]
 ChassisModel = Literal["single_track", "two_track"]
@@ -40,6 +43,7 @@ __all__ = [
     "VehicleParams",
     "available_vehicles",
     "load_vehicle",
+    "preset_path",
 ]
 
 
@@ -209,12 +213,10 @@ class VehicleParams:
     def understeer_gradient(self) -> float:
         """K = m / l^2 (b / C_f - a / C_r) [s^2/m^2]; r_ss = v delta / (l (1 + K v^2))."""
         t = self.tire
-        return (
-            self.mass
-            / self.wheelbase**2
-            * (
-                self.cg_to_rear_axle / t.cornering_stiffness_front
-                - self.cg_to_front_axle / t.cornering_stiffness_rear
+        return float(
+            understeer_gradient(
+                self.mass, self.cg_to_front_axle, self.cg_to_rear_axle,
+                t.cornering_stiffness_front, t.cornering_stiffness_rear,
             )
         )
 
@@ -237,8 +239,26 @@ class VehicleParams:
         return self.actuators.yaw_moment_max > 0.0
 
     def with_changes(self, **changes: object) -> VehicleParams:
-        """Return a validated copy with some fields replaced."""
-        return replace(self, **changes)  # type: ignore[arg-type]
+        """Return a validated copy with some fields replaced; ``tire`` and ``actuators`` take
+        a dict of the fields to change in them (or a whole ``TireParams`` /
+        ``ActuatorParams``)::
+
+            sedan.with_changes(mass=1700.0, tire={"cornering_stiffness_rear": 1.2e5})
+        """
+        names = {f.name for f in dataclasses.fields(self)}
+        unknown = sorted(set(changes) - names)
+        if unknown:
+            raise ValueError(f"with_changes: unknown field(s) {unknown}; valid: {sorted(names)}")
+        data: dict[str, Any] = {}
+        for k, v in changes.items():
+            current = getattr(self, k)
+            if dataclasses.is_dataclass(current) and isinstance(v, Mapping):
+                sub = {f.name: getattr(current, f.name) for f in dataclasses.fields(current)}
+                data[k] = from_dict(type(current), {**sub, **v}, f"with_changes({k}=...)")
+            else:
+                data[k] = v
+        full = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        return from_dict(VehicleParams, {**full, **data}, "with_changes")
 
     def to_array(self) -> np.ndarray:
         """Pack into the float64 row the kernels use (layout in :mod:`.physics.layout`)."""
@@ -342,31 +362,51 @@ class EKFParams:
         return np.diag(np.square(self.initial_std))
 
 
-_VEHICLE_CACHE: dict[Path, VehicleParams] = {}
+_VEHICLE_CACHE: dict[tuple[str, int, int], VehicleParams] = {}
 
 
 def available_vehicles() -> list[str]:
-    """Names of the vehicle presets in ``configs/vehicles``."""
-    return sorted(p.stem for p in VEHICLE_DIR.glob("*.yaml"))
+    """Names of the vehicle presets shipped in the package."""
+    return sorted(p.name[: -len(".yaml")] for p in PRESETS.iterdir() if p.name.endswith(".yaml"))
+
+
+def preset_path(name: str) -> Path:
+    """The YAML file of the preset ``name`` (inside the installed package).
+
+    :param name: a name in :func:`available_vehicles`
+    """
+    ref = PRESETS / f"{name}.yaml"
+    if not ref.is_file():
+        raise ValueError(f"vehicle={name!r} is not a preset; available: {available_vehicles()}")
+    with resources.as_file(ref) as path:
+        return Path(path)
 
 
 def load_vehicle(name_or_path: str | Path | VehicleParams) -> VehicleParams:
     """Load a vehicle preset by name (``"sedan"``, ``"4wdev"``) or from a YAML path.
+
+    Files are read strictly (every key, no unknown ones); a file is read again when it
+    changed since it was last loaded.
 
     :param name_or_path: preset name, path to a YAML file, or a ``VehicleParams`` (returned)
     :return: the validated parameters
     """
     if isinstance(name_or_path, VehicleParams):
         return name_or_path
+    if not isinstance(name_or_path, str | Path):
+        raise ValueError(
+            f"vehicle={name_or_path!r} must be a preset name {available_vehicles()}, a path to a "
+            f"YAML file or a VehicleParams"
+        )
     path = Path(name_or_path)
     if path.suffix not in (".yaml", ".yml"):
-        path = VEHICLE_DIR / f"{name_or_path}.yaml"
-        if not path.exists():
-            raise ValueError(
-                f"vehicle={name_or_path!r} is not a preset; available: {available_vehicles()}"
-            )
-    path = path.resolve()
-    if path not in _VEHICLE_CACHE:
-        _VEHICLE_CACHE[path] = load_yaml(VehicleParams, path)
-    return _VEHICLE_CACHE[path]
-
+        path = preset_path(str(name_or_path))
+    try:
+        st = path.resolve().stat()
+    except OSError as exc:
+        raise ValueError(f"vehicle={str(name_or_path)!r}: cannot read {path}: {exc}") from exc
+    key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+    if key not in _VEHICLE_CACHE:
+        data = read_yaml(path)
+        _VEHICLE_CACHE[key] = from_dict(VehicleParams, data if data is not None else {}, str(path), require_all=True)
+    return _VEHICLE_CACHE[key]

@@ -25,7 +25,10 @@ straight                  100 km/h, zero steering, mu 1.0, 10 s (yaw drift check
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
 
 from fourws_gym import maneuvers as M
 from fourws_gym.params import GRAVITY, VehicleParams
@@ -36,6 +39,7 @@ __all__ = [
     "fmvss126_amplitude_deg",
     "fmvss126_maneuver",
     "make_scenario",
+    "maneuver_from_series",
     "steer_for_lateral_accel_deg",
 ]
 
@@ -151,3 +155,30 @@ def make_scenario(name: str, vehicle: VehicleParams) -> M.Maneuver:
             f"scenario={name!r} is not known; valid: {['random', *sorted(SCENARIOS)]}"
         )
     return SCENARIOS[name](vehicle)
+
+
+_SERIES_KEYS = {"t_s", "steering_wheel_deg", "speed_kmh", "mu", "duration"}
+
+
+def maneuver_from_series(spec: Mapping[str, Any]) -> M.Maneuver:
+    """Maneuver from user time series: ``t_s`` with ``steering_wheel_deg`` (arrays), ``speed_kmh``
+    and ``mu`` (scalars or arrays on the same ``t_s``), optional ``duration`` [s]."""
+    unknown = sorted(set(spec) - _SERIES_KEYS)
+    if unknown:
+        raise ValueError(f"scenario: unknown key(s) {unknown}; valid: {sorted(_SERIES_KEYS)}")
+    if "t_s" not in spec or "steering_wheel_deg" not in spec:
+        raise ValueError("scenario: a time-series scenario needs t_s and steering_wheel_deg")
+    t = np.asarray(spec["t_s"], dtype=float)
+    steering = M.table_steer(t, np.asarray(spec["steering_wheel_deg"], dtype=float))
+    sp = spec.get("speed_kmh", 80.0)
+    speed = (
+        M.SpeedProfile.from_series(t, np.asarray(sp, dtype=float))
+        if np.ndim(sp) else M.SpeedProfile.from_kmh(float(sp))
+    )
+    mu = spec.get("mu", 1.0)
+    friction = (
+        M.FrictionProfile.from_series(t, np.asarray(mu, dtype=float))
+        if np.ndim(mu) else M.FrictionProfile(float(mu))
+    )
+    duration = float(spec.get("duration", float(t[-1])))
+    return M.Maneuver(steering, speed, friction, duration, name="time_series")

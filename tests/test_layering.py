@@ -1,4 +1,9 @@
-"""DESIGN.md: physics never imports gymnasium or pygame; envs and rendering are thin layers."""
+"""DESIGN.md's layers: each layer imports only those below it, and the scripts in agents/ use
+the package's public names only.
+
+physics (pure kernels) -> instrumented vehicle -> task (with maneuvers, scenarios,
+curriculum, spec, params, config) -> envs / controllers / wrappers / evaluation / rendering.
+"""
 
 from __future__ import annotations
 
@@ -7,21 +12,90 @@ from pathlib import Path
 
 import pytest
 
-PKG = Path(__file__).resolve().parent.parent / "fourws_gym"
-PURE = sorted([*(PKG / "physics").glob("*.py"), PKG / "maneuvers.py", PKG / "simulate.py", PKG / "params.py",
-               PKG / "config.py", PKG / "scenarios.py", PKG / "envs" / "kernel.py"])
+ROOT = Path(__file__).resolve().parent.parent
+PKG = ROOT / "fourws_gym"
+GUI = {"gymnasium", "gym", "pygame", "highway_env"}
 
 
-def imported_modules(path: Path) -> set[str]:
-    mods: set[str] = set()
+def imports(path: Path) -> list[tuple[str, tuple[str, ...]]]:
+    """(module, names) of every import statement; relative imports resolved to fourws_gym."""
+    out: list[tuple[str, tuple[str, ...]]] = []
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.Import):
-            mods |= {a.name.split(".")[0] for a in node.names}
+            out += [(a.name, ()) for a in node.names]
         elif isinstance(node, ast.ImportFrom) and node.module:
-            mods.add(node.module.split(".")[0])
+            out.append((node.module, tuple(a.name for a in node.names)))
+    return out
+
+
+def top_modules(path: Path) -> set[str]:
+    return {m.split(".")[0] for m, _ in imports(path)}
+
+
+def project_modules(path: Path) -> set[str]:
+    """fourws_gym.* modules imported (``from fourws_gym import x`` counts as fourws_gym.x)."""
+    mods = set()
+    for m, names in imports(path):
+        if m == "fourws_gym":
+            mods |= {f"fourws_gym.{n}" for n in names}
+        elif m.startswith("fourws_gym."):
+            mods.add(m)
     return mods
 
 
-@pytest.mark.parametrize("path", PURE, ids=lambda p: p.name)
-def test_physics_and_task_kernel_do_not_import_gymnasium_or_pygame(path: Path) -> None:
-    assert not imported_modules(path) & {"gymnasium", "gym", "pygame", "highway_env"}
+PHYSICS = sorted((PKG / "physics").glob("*.py"))
+LOWER = [
+    PKG / "instrumented.py", PKG / "spec.py", PKG / "params.py", PKG / "config.py",
+    PKG / "maneuvers.py", PKG / "scenarios.py", PKG / "curriculum.py", PKG / "simulate.py",
+    *sorted((PKG / "task").glob("*.py")),
+]
+ABOVE_TASK = ("fourws_gym.envs", "fourws_gym.controllers", "fourws_gym.wrappers", "fourws_gym.evaluation",
+              "fourws_gym.rendering", "fourws_gym.mirror")
+
+
+@pytest.mark.parametrize("path", PHYSICS, ids=lambda p: p.name)
+def test_physics_imports_nothing_above_it(path: Path) -> None:
+    assert not top_modules(path) & GUI
+    above = {m for m in project_modules(path) if not m.startswith("fourws_gym.physics")}
+    assert not above, f"{path.name} imports {sorted(above)}"
+
+
+@pytest.mark.parametrize("path", LOWER, ids=lambda p: p.name)
+def test_vehicle_and_task_layers_import_no_gui_and_nothing_above(path: Path) -> None:
+    assert not top_modules(path) & GUI
+    above = {m for m in project_modules(path) if m.startswith(ABOVE_TASK)}
+    assert not above, f"{path.name} imports {sorted(above)}"
+
+
+def test_instrumented_vehicle_imports_only_physics_and_spec() -> None:
+    mods = project_modules(PKG / "instrumented.py")
+    assert mods and all(m.startswith(("fourws_gym.physics", "fourws_gym.spec")) for m in mods), mods
+
+
+INTERNALS = ("fourws_gym.task.kernel", "fourws_gym.instrumented", "fourws_gym.physics.layout",
+             "fourws_gym.envs.vector_env", "fourws_gym.envs.fourws_env", "fourws_gym.envs.track")
+
+
+@pytest.mark.parametrize(
+    "path", [*sorted((PKG / "controllers").glob("*.py")), PKG / "mirror.py"], ids=lambda p: p.name
+)
+def test_controllers_and_mirror_do_not_import_env_internals(path: Path) -> None:
+    bad = {m for m in project_modules(path) if m.startswith(INTERNALS) and not m == "fourws_gym.physics.layout"}
+    assert not bad, f"{path.name} imports {sorted(bad)}"
+    # the observation layout comes from the spec, never from hard-coded kernel constants
+    text = path.read_text()
+    assert "OBS_BETA_SCALE" not in text and "K.NOBS" not in text
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "agents").glob("*.py")), ids=lambda p: p.name)
+def test_agents_scripts_use_public_names_only(path: Path) -> None:
+    """Scripts never reach into a core's arrays or private helpers: no ``_name`` imported from
+    fourws_gym, and no import of the kernels' internal modules."""
+    for mod, names in imports(path):
+        if not (mod == "fourws_gym" or mod.startswith("fourws_gym.")):
+            continue
+        private = [n for n in names if n.startswith("_")]
+        assert not private, f"{path.name} imports private {private} from {mod}"
+        assert not mod.startswith(("fourws_gym.task.kernel", "fourws_gym.instrumented")), (
+            f"{path.name} imports the kernel module {mod}"
+        )

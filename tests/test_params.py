@@ -13,7 +13,6 @@ import yaml
 from fourws_gym.config import from_dict, load_yaml, to_dict
 from fourws_gym.params import (
     GRAVITY,
-    VEHICLE_DIR,
     ActuatorParams,
     EKFParams,
     SensorParams,
@@ -21,6 +20,7 @@ from fourws_gym.params import (
     VehicleParams,
     available_vehicles,
     load_vehicle,
+    preset_path,
 )
 from fourws_gym.physics import layout as L
 
@@ -34,7 +34,7 @@ def test_presets_available() -> None:
         v = load_vehicle(name)
         assert isinstance(v, VehicleParams) and v.name == name
         assert load_vehicle(v) is v
-        assert load_vehicle(VEHICLE_DIR / f"{name}.yaml") == v
+        assert load_vehicle(preset_path(name)) == v
 
 
 def test_4wdev_is_table_i_of_seed_001(fourwdev: VehicleParams) -> None:
@@ -218,7 +218,7 @@ def test_sensor_and_ekf_params_validation() -> None:
 
 
 def preset_text(name: str = "sedan") -> str:
-    return (VEHICLE_DIR / f"{name}.yaml").read_text()
+    return (preset_path(name)).read_text()
 
 
 def write(tmp_path: Path, text: str, name: str = "vehicle.yaml") -> Path:
@@ -261,13 +261,15 @@ def test_yaml_missing_key(tmp_path: Path) -> None:
     assert str(path) in msg and "missing" in msg and "'track'" in msg
 
 
-def test_yaml_wrong_type_1e5_string(tmp_path: Path) -> None:
-    """PyYAML reads 1e5 (no dot, no sign) as the string '1e5': rejected, with a hint."""
-    text = preset_text().replace(
-        "cornering_stiffness_front: 1.4e+5", "cornering_stiffness_front: 1e5"
-    )
+def test_yaml_1e5_is_a_number(tmp_path: Path) -> None:
+    """PyYAML alone reads 1e5 (no dot, no sign) as the string '1e5'; our loader reads YAML 1.2
+    floats, so the preset takes it as 100 000. A quoted '1e5' stays a string: rejected with
+    a hint."""
+    text = preset_text().replace("cornering_stiffness_front: 1.4e+5", "cornering_stiffness_front: 1e5")
     path = write(tmp_path, text)
     assert yaml.safe_load(path.read_text())["tire"]["cornering_stiffness_front"] == "1e5"
+    assert load_vehicle(path).tire.cornering_stiffness_front == 1.0e5
+    path = write(tmp_path, text.replace(": 1e5", ": '1e5'"), "quoted.yaml")
     with pytest.raises(ValueError) as exc:
         load_yaml(VehicleParams, path)
     msg = str(exc.value)

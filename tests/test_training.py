@@ -53,10 +53,11 @@ def test_shipped_configs_validate(name: str) -> None:
         ({"algo": "dqn"}, "algo='dqn'"),
         ({"n_envs": 0}, "n_envs=0"),
         ({"algo_kwargs": {"n_step": 64}}, "algo_kwargs: unknown key 'n_step'"),
-        ({"algo_kwargs": {"learning_rate": "1e-4"}}, "1.0e\\+5"),
         ({"env_kwargs": {"actuator": "rear"}}, "env_kwargs: .*unknown argument"),
         ({"env_kwargs": {"scenario": "nope"}}, "env_kwargs: scenario='nope'"),
-        ({"total_timesteps": "1e5"}, "total_timesteps='1e5'"),
+        ({"total_timesteps": "many"}, "total_timesteps='many'"),
+        ({"wrappers": [{"entry_point": "no_such_module:W"}]}, "no_such_module:W"),
+        ({"reward": {"entry_point": "numpy"}}, "entry_point='numpy'"),
     ],
 )
 def test_bad_configs_fail_before_training_naming_the_key(tmp_path: Path, change: dict, message: str) -> None:  # type: ignore[type-arg]
@@ -67,6 +68,15 @@ def test_bad_configs_fail_before_training_naming_the_key(tmp_path: Path, change:
     # the CLI reports it and exits 2 before creating a run directory
     assert main(["--config", str(path), "--runs-dir", str(tmp_path / "runs")]) == 2
     assert not (tmp_path / "runs").exists()
+
+
+def test_yaml_1e5_is_a_number(tmp_path: Path) -> None:
+    path = tmp_path / "cfg.yaml"
+    path.write_text(yaml.safe_dump(TINY_PPO).replace("total_timesteps: 1536", "total_timesteps: 1.5e3"))
+    assert "1.5e3" in path.read_text()
+    assert load_config(path).total_timesteps == 1500
+    path.write_text(path.read_text().replace("total_timesteps: 1.5e3", "total_timesteps: 1e5"))
+    assert load_config(path).total_timesteps == 100_000
 
 
 def test_missing_key_is_an_error(tmp_path: Path) -> None:
@@ -165,3 +175,67 @@ def test_killed_run_resumes_to_the_same_total_timesteps(tmp_path: Path, algo: st
     assert "resuming" in out.stdout
     steps = json.loads((run / "done.json").read_text())["num_timesteps"]
     assert steps == ref_steps == cfg["total_timesteps"] + (-cfg["total_timesteps"]) % (128 * 2 if algo == "ppo" else 2)
+
+
+USER_WRAPPER = """
+import numpy as np
+from gymnasium.vector import VectorWrapper
+
+
+class CostReward(VectorWrapper):
+    \"\"\"A user's reward: offset minus the envelope cost; recorded in info for the test.\"\"\"
+
+    def __init__(self, env, offset=2.0):
+        super().__init__(env)
+        self.offset = offset
+
+    def step(self, actions):
+        obs, rew, term, trunc, info = self.env.step(actions)
+        mine = self.offset - np.asarray(info["cost"], dtype=np.float64)
+        info = dict(info)
+        info["env_reward"] = np.asarray(rew, dtype=np.float64)
+        info["user_reward"] = mine
+        return obs, mine, term, trunc, info
+"""
+
+
+def test_user_reward_wrapper_is_what_ppo_trains_on(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """agents.train applies a Gymnasium wrapper from the config; the rewards PPO collects
+    are the wrapper's, not the env's."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from agents.train import train, write_config
+
+    (tmp_path / "userwrap.py").write_text(USER_WRAPPER)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    cfg_d = {
+        **TINY_PPO,
+        "total_timesteps": 2048,
+        "vec_normalize": False,
+        "wrappers": [{"entry_point": "userwrap:CostReward", "kwargs": {"offset": 3.0}}],
+        "info_keys": ["cost", "yaw_rate", "yaw_rate_ref", "yaw_rate_max", "beta", "user_reward", "env_reward"],
+    }
+    cfg = load_config(write(tmp_path, cfg_d))
+    seen: list[tuple[np.ndarray, list[dict]]] = []  # type: ignore[type-arg]
+
+    class Record(BaseCallback):
+        def _on_step(self) -> bool:
+            seen.append((np.array(self.locals["rewards"]), list(self.locals["infos"])))
+            return True
+
+    run = tmp_path / "run"
+    (run / "checkpoints").mkdir(parents=True)
+    write_config(cfg, run)
+    train(cfg, run, progress_bar=False, callbacks=[Record()])
+    assert len(seen) * cfg.n_envs >= 2048
+    rewards = np.concatenate([r for r, _ in seen])
+    user = np.array([i["user_reward"] for _, infos in seen for i in infos])
+    env_r = np.array([i["env_reward"] for _, infos in seen for i in infos])
+    cost = np.array([i["cost"] for _, infos in seen for i in infos])
+    np.testing.assert_allclose(rewards, user, rtol=1e-6)
+    np.testing.assert_allclose(rewards, 3.0 - cost, rtol=1e-6)
+    assert np.abs(rewards - env_r).max() > 0.5  # and not the env's own reward
+    # validation ran through the same stack (eval.csv exists, its reward is the wrapper's)
+    rows = (run / "eval.csv").read_text().splitlines()
+    assert len(rows) >= 2
+    assert float(rows[1].split(",")[1]) > 2.0

@@ -22,12 +22,11 @@ from typing import Any
 
 import numpy as np
 
-from fourws_gym.config import check_range
-from fourws_gym.envs import kernel as K
-from fourws_gym.envs.core import ACTUATOR_MODES
-from fourws_gym.params import GRAVITY, VehicleParams, load_vehicle
+from fourws_gym.config import check_choice, check_range
+from fourws_gym.params import VehicleParams, load_vehicle
 from fourws_gym.physics import layout as L
-from fourws_gym.physics.tires import KAPPA_MIN_RATIO
+from fourws_gym.physics.common import GRAVITY, alpha_sat_array, axle_loads_array
+from fourws_gym.spec import ACTUATOR_MODES, action_limits, decode_observation
 
 __all__ = [
     "AnalyticFourWS",
@@ -53,13 +52,11 @@ class _ObsController:
     """Shared plumbing: decode the observation, encode the action."""
 
     def __init__(self, vehicle: str | VehicleParams = "sedan", actuators: str = "front_rear") -> None:
-        if actuators not in ACTUATOR_MODES:
-            raise ValueError(f"actuators={actuators!r} is not valid; valid: {list(ACTUATOR_MODES)}")
+        check_choice("actuators", actuators, ACTUATOR_MODES)
         self.vehicle = load_vehicle(vehicle)
         self.actuators = actuators
         self.action_index = np.array(ACTUATOR_MODES[actuators], dtype=np.intp)
-        act = self.vehicle.actuators
-        self._limits = np.array([act.front_overlay_max, act.rear_steer_max, act.yaw_moment_max])
+        self._limits = action_limits(self.vehicle)
 
     @classmethod
     def from_env(cls, env: Any, **kwargs: Any) -> Any:
@@ -68,20 +65,17 @@ class _ObsController:
         return cls(vehicle=vehicle, actuators=actuators, **kwargs)
 
     def _decode(self, obs: np.ndarray) -> dict[str, np.ndarray]:
-        o = np.asarray(obs, dtype=np.float64)
-        if o.shape[-1] != K.NOBS:
-            raise ValueError(f"observation has shape {o.shape}, expected (..., {K.NOBS})")
-        if not np.all(np.isfinite(o)):
-            raise ValueError("observation contains NaN or inf")
-        v = self.vehicle
+        o = decode_observation(obs, self.vehicle)
         return {
-            "beta": o[..., 0] * K.OBS_BETA_SCALE,
-            "r": o[..., 1] * K.OBS_R_SCALE,
-            "vx": np.maximum(o[..., 2] * K.OBS_VX_SCALE, v.min_speed),
-            "dfd": o[..., 5] * K.OBS_DELTA_SCALE,
-            "r_ref": o[..., 9] * K.OBS_R_SCALE,
-            "mu": np.clip(o[..., 14], 0.05, 1.5),
-            "ax": o[..., 15] * K.OBS_ACC_SCALE,
+            "beta": o["beta_hat"],
+            "r": o["yaw_rate_hat"],
+            "vx": np.maximum(o["vx_hat"], self.vehicle.min_speed),
+            "dfd": o["delta_f_driver"],
+            "r_ref": o["yaw_rate_ref"],
+            "mu": np.clip(o["mu_observed"], 0.05, 1.5),
+            "ax": o["ax_measured"],
+            "ay_m": o["ay_measured"],
+            "r_m": o["yaw_rate_measured"],
         }
 
     def _encode(self, cmd: np.ndarray) -> np.ndarray:
@@ -287,30 +281,18 @@ class AnalyticFourWS(DualSpeedFeedforward):
         self.gains = gains or AnalyticGains()
         super().__init__(vehicle, actuators, self.gains.threshold)
 
-    def _decode(self, obs: np.ndarray) -> dict[str, np.ndarray]:
-        d = super()._decode(obs)
-        o = np.asarray(obs, dtype=np.float64)
-        d["ay_m"] = o[..., 3] * K.OBS_ACC_SCALE
-        d["r_m"] = o[..., 4] * K.OBS_R_SCALE
-        return d
-
     def _saturation_angles(
         self, mu: np.ndarray, ax: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
+        """(alpha_f,sat, alpha_r,sat) of the nominal vehicle at the measured a_x and the given
+        friction (axle loads and drive/brake split as the ECU estimates them)."""
         v = self.vehicle
-        m, h, l = v.mass, v.cg_height, v.wheelbase
-        fzf = np.maximum(v.static_load_front - m * ax * h / l, 0.05 * v.static_load_front)
-        fzr = np.maximum(v.static_load_rear + m * ax * h / l, 0.05 * v.static_load_rear)
+        fzf, fzr = axle_loads_array(v.mass, v.cg_to_front_axle, v.cg_to_rear_axle, v.cg_height, ax)
         split = np.where(ax >= 0, v.drive_split_front, v.brake_split_front)
-
-        def sat(fz: np.ndarray, fx: np.ndarray, c: float) -> np.ndarray:
-            q = np.minimum(np.abs(fx) / (mu * fz), KAPPA_MIN_RATIO)
-            return np.arctan(3.0 * mu * fz * np.sqrt(1.0 - q * q) / c)
-
-        fx = m * ax
+        fx = v.mass * ax
         return (
-            sat(fzf, split * fx, v.tire.cornering_stiffness_front),
-            sat(fzr, (1.0 - split) * fx, v.tire.cornering_stiffness_rear),
+            alpha_sat_array(fzf, split * fx, mu, v.tire.cornering_stiffness_front),
+            alpha_sat_array(fzr, (1.0 - split) * fx, mu, v.tire.cornering_stiffness_rear),
         )
 
     def _commands(self, d: dict[str, np.ndarray]) -> np.ndarray:

@@ -1,12 +1,11 @@
-"""Gymnasium environments of fourws-gym."""
+"""Gymnasium environments of fourws-gym: thin adapters over the task (:mod:`fourws_gym.task`)."""
 
 from typing import Any
 
-from fourws_gym.envs.core import Curriculum, RewardWeights
 from fourws_gym.envs.fourws_env import FourWSEnv
 from fourws_gym.envs.vector_env import FourWSVectorEnv
 
-__all__ = ["Curriculum", "FourWSEnv", "FourWSTrackEnv", "FourWSVectorEnv", "RewardWeights"]
+__all__ = ["FourWSEnv", "FourWSTrackEnv", "FourWSVectorEnv"]
 
 
 def __getattr__(name: str) -> Any:

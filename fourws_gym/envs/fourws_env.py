@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import inspect
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -12,33 +12,27 @@ import numpy as np
 from gymnasium import spaces
 
 from fourws_gym import maneuvers as M
-from fourws_gym.envs import kernel as K
-from fourws_gym.envs.core import ACTUATOR_MODES, Curriculum, RewardWeights, TaskCore
+from fourws_gym.curriculum import Curriculum
+from fourws_gym.envs.checks import check_action, check_seed, info_row_to_dict
 from fourws_gym.params import EKFParams, SensorParams, VehicleParams
+from fourws_gym.spec import ACTION_NAMES, ACTUATOR_MODES, FOURWS_OBS, OBS_LIMIT
+from fourws_gym.task.core import FrictionEstimator, TaskCore
+from fourws_gym.task.reward import RewardFunction, RewardWeights
 
-__all__ = ["FourWSEnv", "check_action", "info_row_to_dict"]
-
-ACTION_NAMES = {0: "front_overlay", 1: "rear_steer", 2: "yaw_moment"}
-
-
-def check_action(action: Any, n_actions: int, batch: int | None) -> np.ndarray:
-    """Validate an action: shape, finiteness; then clip to [-1, 1] (documented behaviour)."""
-    a = np.asarray(action, dtype=np.float64)
-    want = (n_actions,) if batch is None else (batch, n_actions)
-    if a.shape != want:
-        raise ValueError(f"action has shape {a.shape}, expected {want}")
-    if not np.isfinite(a).all():
-        bad = np.argwhere(~np.isfinite(a))[0]
-        raise ValueError(f"action contains NaN or inf at index {tuple(bad)}: {a[tuple(bad)]!r}")
-    return np.clip(a, -1.0, 1.0)
+__all__ = ["FourWSEnv"]
 
 
-def info_row_to_dict(info: np.ndarray, rew: np.ndarray) -> dict[str, Any]:
-    """Info dict of one env from its info and reward-term rows."""
-    d: dict[str, Any] = dict(zip(K.INFO_NAMES, info.tolist()))
-    d["inside_envelope"] = bool(d["inside_envelope"])
-    d["reward_terms"] = dict(zip(K.REWARD_NAMES, rew.tolist()))
-    return d
+def check_render_size(render_size: object) -> tuple[int, int]:
+    """(width, height) in pixels, each an integer in [64, 4096]."""
+    ok = isinstance(render_size, Sequence) and not isinstance(render_size, str) and len(render_size) == 2
+    if ok:
+        w, h = render_size  # type: ignore[misc]
+        ok = all(isinstance(v, int | np.integer) and not isinstance(v, bool) and 64 <= v <= 4096 for v in (w, h))
+    if not ok:
+        raise ValueError(
+            f"render_size={render_size!r} must be (width, height) in pixels, each an integer in [64, 4096]"
+        )
+    return int(render_size[0]), int(render_size[1])  # type: ignore[index]
 
 
 class FourWSEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -100,18 +94,23 @@ class FourWSEnv(gym.Env[np.ndarray, np.ndarray]):
     | 15  | measured longitudinal acceleration            | / 10 m/s^2                |
 
     Components 10-13 use the EKF estimate, the nominal vehicle and the given friction. The given
-    friction (``mu_observation``): ``"estimate"`` (default) follows the true value through a
-    0.3 s lag with a per-episode relative bias uniform in +-5 % (a road-friction estimator);
-    ``"true"``: exact; ``"nominal"``: always ``mu_nominal``. r_ref is the linear 2-DOF model
-    (seed 001 eq. 12, nominal parameters) driven by the driver's steer, saturated at
+    friction (``friction_estimator``, :class:`~fourws_gym.task.FrictionEstimator`):
+    ``"estimate"`` (default) follows the true value through a 0.3 s lag with a per-episode
+    relative bias uniform in +-5 % (a road-friction estimator; lag and bias are settings);
+    ``"true"``: exact; ``"nominal"``: always its ``nominal`` value (``mu_observation`` and
+    ``mu_nominal`` are the short form). The EKF gets the same friction and the nominal
+    vehicle (:mod:`fourws_gym.instrumented`). r_ref is the linear 2-DOF model (seed 001
+    eq. 12, nominal parameters) driven by the driver's steer, saturated at
     mu_given g / vx_hat. ``observe_true_state=True`` swaps the true (beta, r, vx) in for the EKF
-    estimate (ablation). :data:`fourws_gym.envs.kernel.OBS_MIRROR` gives each component's sign
-    under the left-right mirror.
+    estimate (ablation). Names, scales and mirror signs: :data:`fourws_gym.spec.FOURWS_OBS`.
 
     ## Rewards
 
-    Per step, with the true state and the true envelope (weights in :class:`RewardWeights`,
-    every term in ``info["reward_terms"]``)::
+    The reward is replaceable: ``reward=`` takes a :class:`~fourws_gym.task.RewardFunction`
+    (named terms over the info row, see :mod:`fourws_gym.task.reward`); it is used in
+    training too. The default, :class:`~fourws_gym.task.StabilityReward`, is computed per
+    step from the true state and the true envelope (weights in :class:`RewardWeights`, every
+    term in ``info["reward_terms"]``)::
 
         alive     = violation + tracking + sideslip + effort + rate weights (constant)
         inside    = w_inside                               if (beta, r) in S_c
@@ -147,7 +146,6 @@ class FourWSEnv(gym.Env[np.ndarray, np.ndarray]):
     |---|---|---|
     | ``vehicle`` | ``None`` | ``"sedan"``, ``"4wdev"``, YAML path or ``VehicleParams`` (None: see below) |
     | ``scenario`` | ``"random"`` | ``"random"``, a name in ``scenarios.SCENARIOS``, a ``Maneuver``, or a dict |
-
     | ``actuators`` | ``"front_rear"`` | ``"rear"``, ``"front_rear"``, ``"front_rear_yaw"`` |
     | ``dt`` | 0.01 | control step [s] |
     | ``substeps`` | 1 | RK4 substeps per control step (h = dt; converged to < 3e-6, see tests) |
@@ -155,9 +153,11 @@ class FourWSEnv(gym.Env[np.ndarray, np.ndarray]):
     | ``ekf`` | ``EKFParams()`` | EKF Q, R, P0 (dict or dataclass) |
     | ``mu_observation`` | ``"estimate"`` | ``"estimate"``, ``"true"``, ``"nominal"`` |
     | ``mu_nominal`` | 1.0 | friction given with ``"nominal"`` |
+    | ``friction_estimator`` | ``None`` | ``FrictionEstimator`` or dict (mode, lag_s, bias, nominal) |
     | ``observe_true_state`` | False | true state instead of the EKF estimate |
     | ``randomize_vehicle`` | ``None`` | plant randomization (None: on for ``"random"``) |
-    | ``reward_weights`` | ``RewardWeights()`` | dict or dataclass |
+    | ``reward_weights`` | ``RewardWeights()`` | weights of the default reward (dict or dataclass) |
+    | ``reward`` | ``None`` | a ``RewardFunction`` (or function) replacing the default reward |
     | ``curriculum`` | ``Curriculum()`` | dict or dataclass |
     | ``spin_beta_limit`` | 15 deg | spin-out sideslip [rad] |
     | ``render_mode`` | ``None`` | ``"rgb_array"`` or ``"human"`` |
@@ -171,7 +171,8 @@ class FourWSEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Version History
 
-    * v0: initial release.
+    * v0: initial release (the reward, the friction estimator and the info columns
+      ``ay_measured`` ... ``ax`` were added without changing the default dynamics).
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 30}
@@ -187,16 +188,18 @@ class FourWSEnv(gym.Env[np.ndarray, np.ndarray]):
         ekf: EKFParams | Mapping[str, Any] | None = None,
         mu_observation: str = "estimate",
         mu_nominal: float = 1.0,
+        friction_estimator: FrictionEstimator | Mapping[str, Any] | None = None,
         observe_true_state: bool = False,
         randomize_vehicle: bool | None = None,
         reward_weights: RewardWeights | Mapping[str, float] | None = None,
+        reward: RewardFunction | Callable[..., Mapping[str, np.ndarray]] | None = None,
         curriculum: Curriculum | Mapping[str, Any] | None = None,
         spin_beta_limit: float = math.radians(15.0),
         render_mode: str | None = None,
         render_size: Sequence[int] = (960, 540),
         **unknown: Any,
     ) -> None:
-        self._renderer: Any = None  # first: gymnasium 1.2's VectorEnv.__del__ closes even a failed init
+        self._renderer: Any = None  # first: close() must work after a failed init
         if unknown:
             params = inspect.signature(type(self).__init__).parameters
             valid = sorted(p for p in params if p not in ("self", "unknown"))
@@ -205,18 +208,18 @@ class FourWSEnv(gym.Env[np.ndarray, np.ndarray]):
             raise ValueError(
                 f"render_mode={render_mode!r} is not valid; valid: {self.metadata['render_modes']}"
             )
+        self.render_size = check_render_size(render_size)
         self.core = TaskCore(
             1, vehicle, scenario, actuators, dt, substeps, sensors, ekf, mu_observation,
-            mu_nominal, observe_true_state, randomize_vehicle, reward_weights, curriculum,
-            spin_beta_limit,
+            mu_nominal, friction_estimator, observe_true_state, randomize_vehicle, reward_weights,
+            reward, curriculum, spin_beta_limit,
         )
         self.render_mode = render_mode
-        self.render_size = (int(render_size[0]), int(render_size[1]))
         n_act = len(ACTUATOR_MODES[actuators])
         self.action_space = spaces.Box(-1.0, 1.0, (n_act,), dtype=np.float32)
-        self.observation_space = spaces.Box(-K.OBS_LIMIT, K.OBS_LIMIT, (K.NOBS,), dtype=np.float32)
+        self.observation_space = spaces.Box(-OBS_LIMIT, OBS_LIMIT, (len(FOURWS_OBS),), dtype=np.float32)
         self.action_names = tuple(ACTION_NAMES[int(i)] for i in self.core.action_index)
-        self.metadata = {**self.metadata, "render_fps": int(round(min(30.0, 1.0 / dt)))}
+        self.metadata = {**self.metadata, "render_fps": int(round(min(30.0, 1.0 / self.core.dt)))}
         self._n_act = n_act
         self._autoreset = np.zeros(1, dtype=np.bool_)
         self._mask = np.ones(1, dtype=np.bool_)
@@ -232,6 +235,8 @@ class FourWSEnv(gym.Env[np.ndarray, np.ndarray]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
+        if seed is not None:
+            seed = check_seed(seed)
         super().reset(seed=seed)
         if options:
             raise ValueError(f"options: unknown key(s) {sorted(options)}; FourWS-v0 takes none")
@@ -240,13 +245,13 @@ class FourWSEnv(gym.Env[np.ndarray, np.ndarray]):
             core.set_keys(np.array([seed], dtype=np.int64))
             self._key_set = True
         elif not self._key_set:
-            core.set_keys(self.np_random.integers(0, 2**62, size=1, dtype=np.int64))
+            core.set_keys(self.np_random.integers(0, 2**61, size=1, dtype=np.int64))
             self._key_set = True
         else:
             core.episode += 1
         core.reset(self._mask)
         self._needs_reset = False
-        info = info_row_to_dict(core.info[0], core.rew[0])
+        info = info_row_to_dict(core.info[0], core.rew[0], core.reward_names)
         self._last_info = info
         if self._renderer is not None:
             self._renderer.reset()
@@ -266,7 +271,7 @@ class FourWSEnv(gym.Env[np.ndarray, np.ndarray]):
         terminated = bool(core.terminated[0])
         truncated = bool(core.truncated[0])
         self._needs_reset = terminated or truncated
-        info = info_row_to_dict(core.info[0], core.rew[0])
+        info = info_row_to_dict(core.info[0], core.rew[0], core.reward_names)
         self._last_info = info
         if self.render_mode == "human":
             self.render()

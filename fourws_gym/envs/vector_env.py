@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import inspect
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -14,12 +14,17 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from fourws_gym import maneuvers as M
-from fourws_gym.envs import kernel as K
-from fourws_gym.envs.core import ACTUATOR_MODES, Curriculum, RewardWeights, TaskCore
-from fourws_gym.envs.fourws_env import check_action
+from fourws_gym.curriculum import Curriculum
+from fourws_gym.envs.checks import check_action, check_seeds, info_row_to_dict
+from fourws_gym.envs.fourws_env import check_render_size
 from fourws_gym.params import EKFParams, SensorParams, VehicleParams
+from fourws_gym.spec import ACTUATOR_MODES, FOURWS_OBS, INFO_BOOL, INFO_NAMES, OBS_LIMIT
+from fourws_gym.task.core import FrictionEstimator, TaskCore
+from fourws_gym.task.reward import RewardFunction, RewardWeights
 
 __all__ = ["FourWSVectorEnv"]
+
+_AUTORESET_MODES = {AutoresetMode.NEXT_STEP: "next_step", AutoresetMode.SAME_STEP: "same_step"}
 
 
 class FourWSVectorEnv(VectorEnv):
@@ -30,9 +35,15 @@ class FourWSVectorEnv(VectorEnv):
     ``vehicle`` and ``scenario`` may also be lists of length N (one per sub-env).
 
     * Seeding: ``reset(seed=s)`` gives sub-env i the trajectory of a single env reset with
-      ``seed=s + i`` (all randomness is counter-based, see :mod:`fourws_gym.physics.rng`).
-    * Autoreset: ``metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP``: the step after a
+      ``seed=s + i`` (all randomness is counter-based, see :mod:`fourws_gym.physics.rng`);
+      seeds are integers in [0, 2**62), as for the single env.
+    * Autoreset (``autoreset_mode``): ``AutoresetMode.NEXT_STEP`` (default): the step after a
       sub-env terminated or truncated resets it (its action is ignored, reward 0).
+      ``AutoresetMode.SAME_STEP``: an ended sub-env resets within the same ``step``, which
+      returns the first observation of its next episode; the last observation and info are
+      in ``info["final_obs"]`` and ``info["final_info"]`` with the masks ``_final_obs`` and
+      ``_final_info`` (Gymnasium's convention; what SB3's VecEnv API needs). Both modes drive
+      the same episodes.
     * Truncation: each sub-env at its maneuver's duration (no TimeLimit wrapper).
     * Infos: each key of the single env's info as an array of shape (N,), with the boolean mask
       ``"_key"`` (all true: every sub-env reports every step); ``reward_terms`` is a dict of
@@ -58,11 +69,14 @@ class FourWSVectorEnv(VectorEnv):
         ekf: EKFParams | Mapping[str, Any] | None = None,
         mu_observation: str = "estimate",
         mu_nominal: float = 1.0,
+        friction_estimator: FrictionEstimator | Mapping[str, Any] | None = None,
         observe_true_state: bool = False,
         randomize_vehicle: bool | None = None,
         reward_weights: RewardWeights | Mapping[str, float] | None = None,
+        reward: RewardFunction | Callable[..., Mapping[str, np.ndarray]] | None = None,
         curriculum: Curriculum | Mapping[str, Any] | None = None,
         spin_beta_limit: float = math.radians(15.0),
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         render_mode: str | None = None,
         render_size: Sequence[int] = (960, 540),
         **unknown: Any,
@@ -74,33 +88,30 @@ class FourWSVectorEnv(VectorEnv):
             raise TypeError(f"{type(self).__name__}: unknown argument(s) {sorted(unknown)}; valid: {valid}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode={render_mode!r} is not valid; valid: {self.metadata['render_modes']}")
+        self.render_size = check_render_size(render_size)
+        modes = {**{m: m for m in _AUTORESET_MODES}, **{v: m for m, v in _AUTORESET_MODES.items()}}
+        if not isinstance(autoreset_mode, AutoresetMode | str) or autoreset_mode not in modes:
+            raise ValueError(
+                f"autoreset_mode={autoreset_mode!r} is not valid; valid: AutoresetMode.NEXT_STEP, "
+                f"AutoresetMode.SAME_STEP (or {sorted(_AUTORESET_MODES.values())})"
+            )
+        self.autoreset_mode = modes[autoreset_mode]
+        self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
         self.core = TaskCore(
-            num_envs,
-            vehicle,
-            scenario,
-            actuators,
-            dt,
-            substeps,
-            sensors,
-            ekf,
-            mu_observation,
-            mu_nominal,
-            observe_true_state,
-            randomize_vehicle,
-            reward_weights,
-            curriculum,
-            spin_beta_limit,
+            num_envs, vehicle, scenario, actuators, dt, substeps, sensors, ekf, mu_observation,
+            mu_nominal, friction_estimator, observe_true_state, randomize_vehicle, reward_weights,
+            reward, curriculum, spin_beta_limit,
         )
         self.num_envs = self.core.num_envs
         self.render_mode = render_mode
-        self.render_size = (int(render_size[0]), int(render_size[1]))
         n_act = len(ACTUATOR_MODES[actuators])
         self.single_action_space = spaces.Box(-1.0, 1.0, (n_act,), dtype=np.float32)
-        self.single_observation_space = spaces.Box(-K.OBS_LIMIT, K.OBS_LIMIT, (K.NOBS,), dtype=np.float32)
+        self.single_observation_space = spaces.Box(-OBS_LIMIT, OBS_LIMIT, (len(FOURWS_OBS),), dtype=np.float32)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self._n_act = n_act
         self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
+        self._no_reset = np.zeros(self.num_envs, dtype=np.bool_)
         self._all = np.ones(self.num_envs, dtype=np.bool_)
         self._mask = np.ones(self.num_envs, dtype=np.bool_)
         self._mask.flags.writeable = False
@@ -115,18 +126,12 @@ class FourWSVectorEnv(VectorEnv):
             raise ValueError(f"options: unknown key(s) {sorted(options)}; FourWS-v0 takes none")
         core = self.core
         if seed is not None:
-            if isinstance(seed, int | np.integer):
-                keys = int(seed) + np.arange(self.num_envs, dtype=np.int64)
-                self._np_random, _ = gym.utils.seeding.np_random(int(seed))
-            else:
-                keys = np.asarray(seed, dtype=np.int64)
-                if keys.shape != (self.num_envs,):
-                    raise ValueError(f"seed list has shape {keys.shape}, expected ({self.num_envs},)")
-                self._np_random, _ = gym.utils.seeding.np_random(int(keys[0]))
+            keys = check_seeds(seed, self.num_envs)
+            self._np_random, _ = gym.utils.seeding.np_random(int(keys[0]))
             core.set_keys(keys)
             self._key_set = True
         elif not self._key_set:
-            core.set_keys(self.np_random.integers(0, 2**62, size=self.num_envs, dtype=np.int64))
+            core.set_keys(self.np_random.integers(0, 2**61, size=self.num_envs, dtype=np.int64))
             self._key_set = True
         else:
             core.episode += 1
@@ -140,40 +145,65 @@ class FourWSVectorEnv(VectorEnv):
             raise RuntimeError("call reset() before step()")
         a = check_action(actions, self._n_act, self.num_envs)
         core = self.core
-        core.step(a, self._autoreset)
+        same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
+        core.step(a, self._no_reset if same_step else self._autoreset)
         obs = core.obs.astype(np.float32)
         terminated = core.terminated.copy()
         truncated = core.truncated.copy()
-        np.logical_or(terminated, truncated, out=self._autoreset)
-        return obs, core.reward.copy(), terminated, truncated, self._infos()
+        reward = core.reward.copy()
+        done = terminated | truncated
+        if same_step and done.any():
+            final_obs = obs.copy()
+            final_cols, final_rew = core.info, core.rew
+            core.episode[done] += 1
+            core.reset(done)
+            obs = core.obs.astype(np.float32)
+            info = self._infos()
+            fo = np.empty(self.num_envs, dtype=object)
+            fo[:] = None
+            for i in np.flatnonzero(done):
+                fo[i] = final_obs[i]
+            info["final_obs"] = fo
+            info["_final_obs"] = done
+            info["final_info"] = self._infos(final_cols, final_rew, done)
+            info["_final_info"] = done
+        else:
+            info = self._infos()
+            if not same_step:
+                np.logical_or(terminated, truncated, out=self._autoreset)
+        return obs, reward, terminated, truncated, info
 
-    def _infos(self) -> dict[str, Any]:
+    def _infos(
+        self, cols: np.ndarray | None = None, rew: np.ndarray | None = None, mask: np.ndarray | None = None
+    ) -> dict[str, Any]:
         core = self.core
+        cols = core.info if cols is None else cols
+        rew = core.rew if rew is None else rew
+        mask = self._mask if mask is None else mask
         info: dict[str, Any] = {}
-        cols = core.info
-        for j, name in enumerate(K.INFO_NAMES):
+        for j, name in enumerate(INFO_NAMES):
             info[name] = cols[:, j]
-            info["_" + name] = self._mask
-        info["inside_envelope"] = cols[:, K.I_INSIDE] > 0.5
+            info["_" + name] = mask
+        for name in INFO_BOOL:
+            info[name] = info[name] > 0.5
         terms: dict[str, Any] = {}
-        for j, name in enumerate(K.REWARD_NAMES):
-            terms[name] = core.rew[:, j]
-            terms["_" + name] = self._mask
+        for j, name in enumerate(core.reward_names):
+            terms[name] = rew[:, j]
+            terms["_" + name] = mask
         info["reward_terms"] = terms
-        info["_reward_terms"] = self._mask
+        info["_reward_terms"] = mask
         return info
 
     def render(self) -> np.ndarray | None:  # type: ignore[override]
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode")
             return None
-        from fourws_gym.envs.fourws_env import info_row_to_dict
         from fourws_gym.rendering import PhasePlaneRenderer
 
         if self._renderer is None:
             self._renderer = PhasePlaneRenderer(self.core.vehicle, self.render_size, "rgb_array")
             self._renderer.reset()
-        return self._renderer.draw(info_row_to_dict(self.core.info[0], self.core.rew[0]))
+        return self._renderer.draw(info_row_to_dict(self.core.info[0], self.core.rew[0], self.core.reward_names))
 
     def close_extras(self, **kwargs: Any) -> None:
         if self._renderer is not None:

@@ -26,15 +26,11 @@ import numpy as np
 
 from fourws_gym.physics import layout as L
 from fourws_gym.physics._jit import jit
-from fourws_gym.physics.tires import (
-    KAPPA_MIN_RATIO,
-    brush_fy_dfy_scalar,
-    friction_reduction_scalar,
-)
+from fourws_gym.physics.common import KAPPA_MIN_RATIO, axle_loads_row, longitudinal_split
+from fourws_gym.physics.tires import brush_fy_dfy_scalar, friction_reduction_scalar
 
-__all__ = ["ekf_jacobians", "ekf_step"]
+__all__ = ["ekf_batch", "ekf_jacobians", "ekf_step", "ekf_step_row"]
 
-GRAVITY = 9.81
 BETA_CLAMP = 0.6
 
 
@@ -63,19 +59,14 @@ def ekf_model_row(
     iz = p[L.P_IZ]
     a = p[L.P_A]
     b = p[L.P_B]
-    h = p[L.P_H]
-    ll = a + b
     linear = int(p[L.P_TIRE]) == L.TIRE_LINEAR
     v = max(vx, p[L.P_VMIN])
-    fzf_s = m * GRAVITY * b / ll
-    fzr_s = m * GRAVITY * a / ll
-    fzf = max(fzf_s - m * axm * h / ll, 0.05 * fzf_s)
-    fzr = max(fzr_s + m * axm * h / ll, 0.05 * fzr_s)
-    split = p[L.P_SPLIT] if axm >= 0.0 else p[L.P_BSPLIT]
+    fzf, fzr = axle_loads_row(p, axm)
+    fxf, fxr = longitudinal_split(p, m * axm)
     af = beta + a * r / v - df
     ar = beta - b * r / v - dr
-    fyf, dff = _axle(af, fzf, split * m * axm, mu, p[L.P_CF], linear)
-    fyr, dfr = _axle(ar, fzr, (1.0 - split) * m * axm, mu, p[L.P_CR], linear)
+    fyf, dff = _axle(af, fzf, fxf, mu, p[L.P_CF], linear)
+    fyr, dfr = _axle(ar, fzr, fxr, mu, p[L.P_CR], linear)
     cf = math.cos(df)
     cr = math.cos(dr)
     fy = fyf * cf + fyr * cr
@@ -215,7 +206,9 @@ def ekf_step_row(
 
 
 @jit
-def _ekf_batch(xh, P, u_prev, u_now, z, mu, p, q, rr, dt):
+def ekf_batch(xh, P, u_prev, u_now, z, mu, p, q, rr, dt):
+    """:func:`ekf_step_row` over N vehicles, in place, without argument checks (the batched
+    kernel behind :func:`ekf_step`; for benchmarks)."""
     A = np.empty((3, 3))
     Pp = np.empty((3, 3))
     T = np.empty((3, 3))
@@ -328,7 +321,7 @@ def ekf_step(
         raise ValueError("Q must be (3, 3) and R (2, 2), both with positive diagonals")
     if not (math.isfinite(dt) and dt > 0):
         raise ValueError(f"dt={dt!r} must be > 0 s")
-    _ekf_batch(
+    ekf_batch(
         x_, P_, _rows("u_prev", u_prev, 4, n), _rows("u_now", u_now, 4, n), _rows("z", z, 2, n),
         _rows("mu", mu, 1, n), _param_rows(params, n), q, rr, float(dt),
     )

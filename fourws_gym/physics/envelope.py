@@ -32,7 +32,7 @@ import math
 import numpy as np
 
 from fourws_gym.physics._jit import jit
-from fourws_gym.physics.tires import KAPPA_MIN_RATIO
+from fourws_gym.physics.common import GRAVITY, alpha_sat_array, alpha_sat_axle
 
 __all__ = [
     "envelope_lines",
@@ -42,19 +42,6 @@ __all__ = [
     "instability_zone",
     "saturation_angles",
 ]
-
-GRAVITY = 9.81
-
-
-@jit(inline="always")
-def alpha_sat_axle(fz: float, fx: float, mu: float, c: float) -> float:
-    """arctan(3 mu F_z kappa / C) for an axle, kappa from its longitudinal force."""
-    fmax = mu * fz
-    if fmax <= 0.0:
-        return 1.0e-6
-    q = min(abs(fx) / fmax, KAPPA_MIN_RATIO)
-    return max(math.atan(3.0 * fmax * math.sqrt(1.0 - q * q) / c), 1.0e-6)
-
 
 @jit
 def envelope_row(
@@ -118,12 +105,7 @@ def saturation_angles(
     if np.any(mu_ <= 0):
         raise ValueError(f"mu must be > 0, got {mu_!r}")
 
-    def sat(fz: np.ndarray, fx: np.ndarray, c: np.ndarray) -> np.ndarray:
-        fmax = mu_ * fz
-        q = np.minimum(np.abs(fx) / fmax, KAPPA_MIN_RATIO)
-        return np.maximum(np.arctan(3.0 * fmax * np.sqrt(1.0 - q * q) / c), 1.0e-6)
-
-    return sat(fzf_, fxf_, cf_), sat(fzr_, fxr_, cr_)
+    return alpha_sat_array(fzf_, fxf_, mu_, cf_), alpha_sat_array(fzr_, fxr_, mu_, cr_)
 
 
 def envelope_lines(

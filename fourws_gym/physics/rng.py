@@ -13,7 +13,11 @@ import numpy as np
 
 from fourws_gym.physics._jit import jit
 
-__all__ = ["hash_normal", "hash_normal_pair", "hash_uniform"]
+__all__ = ["EPISODE_DRAW", "hash_normal", "hash_normal_pair", "hash_uniform"]
+
+# the "step" index of per-episode draws (distinct from any step counter); channels: the
+# curriculum sampler uses 0-39, the instrumented vehicle 40-49
+EPISODE_DRAW = 1 << 50
 
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)

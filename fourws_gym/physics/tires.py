@@ -27,6 +27,10 @@ import numpy as np
 
 from fourws_gym.physics._jit import jit
 
+# |F_x| / (mu F_z) is capped at KAPPA_MIN_RATIO: the tire cannot transmit more longitudinal
+# force than friction allows, and kappa stays >= sqrt(1 - 0.995^2) ~= 0.0999.
+from fourws_gym.physics.common import KAPPA_MIN_RATIO
+
 __all__ = [
     "KAPPA_MIN_RATIO",
     "brush_lateral_force",
@@ -38,9 +42,6 @@ __all__ = [
     "unitire_slip_for_force",
 ]
 
-# |F_x| / (mu F_z) is capped here: the tire cannot transmit more longitudinal force than
-# friction allows, and kappa stays >= sqrt(1 - 0.995^2) ~= 0.0999.
-KAPPA_MIN_RATIO = 0.995
 # below this available friction force [N] a tire transmits nothing (avoids 0/0 and underflow)
 _TINY_FORCE = 1.0e-9
 

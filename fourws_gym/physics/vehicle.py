@@ -49,8 +49,14 @@ import numpy as np
 
 from fourws_gym.physics import layout as L
 from fourws_gym.physics._jit import jit
-from fourws_gym.physics.tires import (
+from fourws_gym.physics.common import (
+    GRAVITY,
     KAPPA_MIN_RATIO,
+    LOAD_FLOOR,
+    axle_loads_row,
+    longitudinal_split,
+)
+from fourws_gym.physics.tires import (
     brush_fy_scalar,
     friction_reduction_scalar,
     unitire_scalar,
@@ -63,11 +69,10 @@ __all__ = [
     "derivatives",
     "plant_outputs",
     "step",
+    "step_batch",
 ]
 
-GRAVITY = 9.81
 SPEED_GAIN = 1.0  # K_v of the speed controller [1/s]
-_LOAD_FLOOR = 0.05  # minimum axle load as a share of its static value
 
 
 @jit(inline="always")
@@ -110,22 +115,17 @@ def forces_row(
     a = p[L.P_A]
     b = p[L.P_B]
     h = p[L.P_H]
-    ll = a + b
     code = int(p[L.P_TIRE])
     e = p[L.P_E]
     vxe = max(vx, p[L.P_VMIN])
-    fzf_s = m * GRAVITY * b / ll
-    fzr_s = m * GRAVITY * a / ll
-    fzf = max(fzf_s - m * ax_dem * h / ll, _LOAD_FLOOR * fzf_s)
-    fzr = max(fzr_s + m * ax_dem * h / ll, _LOAD_FLOOR * fzr_s)
+    fzf, fzr = axle_loads_row(p, ax_dem)
     beta = vy / vxe
     af = beta + a * r / vxe - df
     ar = beta - b * r / vxe - dr
-    split = p[L.P_SPLIT] if ax_dem >= 0.0 else p[L.P_BSPLIT]
-    fx_tot = m * ax_dem
+    xf_dem, xr_dem = longitudinal_split(p, m * ax_dem)
     if int(p[L.P_MODEL]) == L.MODEL_SINGLE_TRACK:
-        fxf, fyf = _tire(af, fzf, split * fx_tot, mu, p[L.P_CF], p[L.P_KXF], e, code)
-        fxr, fyr = _tire(ar, fzr, (1.0 - split) * fx_tot, mu, p[L.P_CR], p[L.P_KXR], e, code)
+        fxf, fyf = _tire(af, fzf, xf_dem, mu, p[L.P_CF], p[L.P_KXF], e, code)
+        fxr, fyr = _tire(ar, fzr, xr_dem, mu, p[L.P_CR], p[L.P_KXR], e, code)
         mbody = mz
     else:
         d = p[L.P_TRACK]
@@ -134,8 +134,8 @@ def forces_row(
         wr = 0.5 * fzr
         # the transfer cannot lift more than 95 % of a wheel's share: each axle's wheel loads
         # always add up to the axle load
-        lim_f = (1.0 - _LOAD_FLOOR) * wf
-        lim_r = (1.0 - _LOAD_FLOOR) * wr
+        lim_f = (1.0 - LOAD_FLOOR) * wf
+        lim_r = (1.0 - LOAD_FLOOR) * wr
         dfzf = min(max(p[L.P_ROLLF] * dfz, -lim_f), lim_f)
         dfzr = min(max((1.0 - p[L.P_ROLLF]) * dfz, -lim_r), lim_r)
         fzfl = wf - dfzf
@@ -143,8 +143,8 @@ def forces_row(
         fzrl = wr - dfzr
         fzrr = wr + dfzr
         diff = 2.0 * mz / (d * (cdf + cdr))
-        xf = 0.5 * split * fx_tot
-        xr = 0.5 * (1.0 - split) * fx_tot
+        xf = 0.5 * xf_dem
+        xr = 0.5 * xr_dem
         cf2 = 0.5 * p[L.P_CF]
         cr2 = 0.5 * p[L.P_CR]
         kf2 = 0.5 * p[L.P_KXF]
@@ -324,7 +324,9 @@ def outputs_row(
 
 
 @jit
-def _step_batch(x, act, cmd, dfd, vt, ap, mu, p, dt, n_sub, out):
+def step_batch(x, act, cmd, dfd, vt, ap, mu, p, dt, n_sub, out):
+    """:func:`plant_step_row` and :func:`outputs_row` over N vehicles, in place, without
+    argument checks (the batched kernel behind :func:`step`; for benchmarks)."""
     for i in range(x.shape[0]):
         plant_step_row(x[i], act[i], cmd[i], dfd[i], vt[i], ap[i], mu[i], p[i], dt, n_sub)
         outputs_row(x[i], act[i], dfd[i], vt[i], ap[i], mu[i], p[i], out[i])
@@ -468,7 +470,7 @@ def step(
     if cmd.shape[0] == 1 and x.shape[0] > 1:
         cmd = np.repeat(cmd, x.shape[0], axis=0)
     out = np.empty((x.shape[0], L.NO))
-    _step_batch(x, act, cmd, dfd, vt, ap, mu, p, float(dt), int(n_substeps), out)
+    step_batch(x, act, cmd, dfd, vt, ap, mu, p, float(dt), int(n_substeps), out)
     return x, act, out
 
 

@@ -1,0 +1,197 @@
+"""The training curriculum of FourWS-v0 (``scenario="random"``) and its sampler.
+
+:class:`Curriculum` is the distribution; :func:`sample_scenario` draws one episode's
+maneuver (a scenario row, layout ``S_*`` of :mod:`fourws_gym.maneuvers`) from counter-based
+random numbers of (key, episode), inside the kernels, so that sub-env i of a vector env and a
+single env seeded the same draw the same episodes.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from fourws_gym import maneuvers as M
+from fourws_gym.config import check_range
+from fourws_gym.physics import layout as L
+from fourws_gym.physics._jit import jit
+from fourws_gym.physics.common import GRAVITY, understeer_gradient_row
+from fourws_gym.physics.rng import EPISODE_DRAW, hash_uniform
+
+__all__ = ["Curriculum", "sample_scenario"]
+
+
+# ---- curriculum row (Curriculum.to_array) ---------------------------------------------------
+CU_V_MIN = 0
+CU_V_MAX = 1
+CU_MU_MIN = 2
+CU_MU_MAX = 3
+CU_P_JUMP = 4
+CU_P_ACCEL = 5
+CU_DURATION = 6
+CU_RAND_MASS = 7
+CU_RAND_IZ = 8
+CU_RAND_CG = 9
+CU_RAND_C = 10
+CU_RANDOMIZE = 11  # 1: perturb the plant
+NCU = 12
+
+
+@dataclass(frozen=True)
+class Curriculum:
+    """Distribution of the random training scenarios (``scenario="random"``).
+
+    Driver input: 5 % straight, 20 % ramp-steps at 200-500 deg/s, 10 % slow ramps at 10-50
+    deg/s, 15 % sines 0.2-1.5 Hz, 15 % sine-with-dwell 0.5-0.9 Hz (dwell 0.25-0.75 s), 15 %
+    one-period sines 0.3-1.0 Hz (lane-change-like), 20 % smooth multisines (4 components
+    0.1-1.5 Hz); amplitude 0.2 + 4.3 u^2 (u uniform) x the steering-wheel angle whose linear
+    steady state reaches mu g: median 1.3x, up to 4.5x (FMVSS 126's largest amplitude at
+    80 km/h is about 4.2x), so most episodes push past the grip limit; random sign, start
+    0.3-1.3 s. Speed uniform in ``speed_kmh``; with ``accel_probability`` an acceleration
+    window of 1-3 s at -3..2 m/s^2. Friction uniform in ``mu``; with ``mu_jump_probability``
+    a jump to a new uniform value at a uniform time. Plant randomization (when enabled):
+    mass and yaw inertia x (1 +- ``randomize_mass`` / ``randomize_inertia``), CoG shifted by
+    +- ``randomize_cg`` m along the wheelbase, each axle's cornering stiffness x
+    (1 +- ``randomize_stiffness``), all uniform; the EKF and the observation keep the
+    nominal parameters.
+
+    :param speed_kmh: (low, high) speed [km/h]
+    :param mu: (low, high) friction coefficient [-]
+    :param mu_jump_probability: chance of a mid-episode friction jump [-]
+    :param accel_probability: chance of an acceleration window [-]
+    :param episode_duration: episode length [s]
+    :param randomize_mass: relative half-range of the mass [-]
+    :param randomize_inertia: relative half-range of the yaw inertia [-]
+    :param randomize_cg: CoG shift half-range [m]
+    :param randomize_stiffness: relative half-range of each cornering stiffness [-]
+    """
+
+    speed_kmh: tuple[float, float] = (30.0, 130.0)
+    mu: tuple[float, float] = (0.3, 1.0)
+    mu_jump_probability: float = 0.3
+    accel_probability: float = 0.2
+    episode_duration: float = 6.0
+    randomize_mass: float = 0.15
+    randomize_inertia: float = 0.15
+    randomize_cg: float = 0.1
+    randomize_stiffness: float = 0.2
+
+    def __post_init__(self) -> None:
+        lo, hi = self.speed_kmh
+        check_range("speed_kmh[0]", lo, 20.0, 200.0)
+        check_range("speed_kmh[1]", hi, lo, 200.0)
+        lo, hi = self.mu
+        check_range("mu[0]", lo, 0.1, 1.5)
+        check_range("mu[1]", hi, lo, 1.5)
+        check_range("mu_jump_probability", self.mu_jump_probability, 0.0, 1.0)
+        check_range("accel_probability", self.accel_probability, 0.0, 1.0)
+        check_range("episode_duration", self.episode_duration, 2.5, 600.0)
+        check_range("randomize_mass", self.randomize_mass, 0.0, 0.5)
+        check_range("randomize_inertia", self.randomize_inertia, 0.0, 0.5)
+        check_range("randomize_cg", self.randomize_cg, 0.0, 0.5)
+        check_range("randomize_stiffness", self.randomize_stiffness, 0.0, 0.5)
+
+    def to_array(self, randomize_vehicle: bool) -> np.ndarray:
+        """The row :func:`sample_scenario` reads (layout ``CU_*``)."""
+        c = np.zeros(NCU)
+        c[CU_V_MIN] = self.speed_kmh[0] / 3.6
+        c[CU_V_MAX] = self.speed_kmh[1] / 3.6
+        c[CU_MU_MIN] = self.mu[0]
+        c[CU_MU_MAX] = self.mu[1]
+        c[CU_P_JUMP] = self.mu_jump_probability
+        c[CU_P_ACCEL] = self.accel_probability
+        c[CU_DURATION] = self.episode_duration
+        c[CU_RAND_MASS] = self.randomize_mass
+        c[CU_RAND_IZ] = self.randomize_inertia
+        c[CU_RAND_CG] = self.randomize_cg
+        c[CU_RAND_C] = self.randomize_stiffness
+        c[CU_RANDOMIZE] = 1.0 if randomize_vehicle else 0.0
+        return c
+
+
+@jit(inline="always")
+def _clip(v: float, lo: float, hi: float) -> float:
+    return min(max(v, lo), hi)
+
+
+@jit
+def sample_scenario(key: np.int64, ep: np.int64, cu: np.ndarray, pn: np.ndarray, s: np.ndarray) -> None:
+    """Draw episode ``ep`` of the env seeded ``key`` from the curriculum row ``cu`` into the
+    scenario row ``s`` (distribution documented on :class:`Curriculum`; ``pn`` is the
+    nominal vehicle, which scales the steering amplitude)."""
+    for j in range(s.shape[0]):
+        s[j] = 0.0
+
+    def u(k: int) -> float:
+        return hash_uniform(key, ep, EPISODE_DRAW, k)
+
+    dur = cu[CU_DURATION]
+    s[M.S_DURATION] = dur
+    v0 = cu[CU_V_MIN] + (cu[CU_V_MAX] - cu[CU_V_MIN]) * u(1)
+    s[M.S_V0] = v0
+    mu0 = cu[CU_MU_MIN] + (cu[CU_MU_MAX] - cu[CU_MU_MIN]) * u(2)
+    s[M.S_MU0] = mu0
+    s[M.S_MU1] = mu0
+    s[M.S_MU_T] = M.NO_JUMP
+    if u(3) < cu[CU_P_JUMP]:
+        s[M.S_MU_T] = 1.0 + (dur - 2.0) * u(4)
+        s[M.S_MU1] = cu[CU_MU_MIN] + (cu[CU_MU_MAX] - cu[CU_MU_MIN]) * u(5)
+    if u(6) < cu[CU_P_ACCEL]:
+        t0 = 0.5 + 2.0 * u(8)
+        ta = 1.0 + 2.0 * u(9)
+        ax = -3.0 + 5.0 * u(7)
+        vend = _clip(v0 + ax * ta, 0.8 * cu[CU_V_MIN], cu[CU_V_MAX])
+        s[M.S_AX] = (vend - v0) / ta
+        s[M.S_AX_T0] = t0
+        s[M.S_AX_T1] = t0 + ta
+    # steering amplitude relative to the linear steady-state steer that reaches mu g
+    ll = pn[L.P_A] + pn[L.P_B]
+    kus = understeer_gradient_row(pn)
+    d_lim = ll * (1.0 + kus * v0 * v0) * mu0 * GRAVITY / (v0 * v0)
+    sw_lim = pn[L.P_RATIO] * d_lim
+    uu = u(10)
+    level = 0.2 + 4.3 * uu * uu  # skewed: median 1.3, up to 4.5 (FMVSS 126's largest is ~4.2)
+    sign = 1.0 if u(11) < 0.5 else -1.0
+    amp = sign * min(level * sw_lim, math.radians(540.0))
+    t_start = 0.3 + 1.0 * u(14)
+    s[M.S_T0] = t_start
+    s[M.S_AMP] = amp
+    c = u(0)
+    if c < 0.05:
+        s[M.S_KIND] = M.K_CONST
+        s[M.S_AMP] = 0.0
+    elif c < 0.25:
+        s[M.S_KIND] = M.K_RAMP_STEP
+        s[M.S_RATE] = math.radians(200.0 + 300.0 * u(12))
+    elif c < 0.35:
+        s[M.S_KIND] = M.K_RAMP_STEP
+        s[M.S_RATE] = math.radians(10.0 + 40.0 * u(12))
+    elif c < 0.5:
+        s[M.S_KIND] = M.K_SINE
+        s[M.S_FREQ] = 0.2 + 1.3 * u(13)
+    elif c < 0.65:
+        s[M.S_KIND] = M.K_SWD
+        s[M.S_FREQ] = 0.5 + 0.4 * u(13)
+        s[M.S_DWELL] = 0.5 * u(15) + 0.25
+    elif c < 0.8:
+        s[M.S_KIND] = M.K_SINGLE_SINE
+        s[M.S_FREQ] = 0.3 + 0.7 * u(13)
+    else:
+        s[M.S_KIND] = M.K_MULTISINE
+        for k in range(M.N_MULTISINE):
+            s[M.S_MS_A + k] = amp * 0.5 * u(16 + k)
+            s[M.S_MS_F + k] = 0.1 + 1.4 * u(20 + k)
+            s[M.S_MS_P + k] = 2.0 * math.pi * u(24 + k)
+    s[M.S_RAND_M] = 1.0
+    s[M.S_RAND_IZ] = 1.0
+    s[M.S_RAND_A] = 0.0
+    s[M.S_RAND_CF] = 1.0
+    s[M.S_RAND_CR] = 1.0
+    if cu[CU_RANDOMIZE] > 0.5:
+        s[M.S_RAND_M] = 1.0 + cu[CU_RAND_MASS] * (2.0 * u(30) - 1.0)
+        s[M.S_RAND_IZ] = 1.0 + cu[CU_RAND_IZ] * (2.0 * u(31) - 1.0)
+        s[M.S_RAND_A] = cu[CU_RAND_CG] * (2.0 * u(32) - 1.0)
+        s[M.S_RAND_CF] = 1.0 + cu[CU_RAND_C] * (2.0 * u(33) - 1.0)
+        s[M.S_RAND_CR] = 1.0 + cu[CU_RAND_C] * (2.0 * u(34) - 1.0)

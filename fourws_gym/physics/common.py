@@ -1,0 +1,100 @@
+"""Vehicle-dynamics helpers shared by every layer, defined once.
+
+Scalar numba kernels (``*_row`` functions and the plain helpers) take the packed parameter
+row of :mod:`fourws_gym.physics.layout`; the numpy controllers and scenario builders call
+the same formulas through :class:`~fourws_gym.params.VehicleParams`'s properties, which
+delegate here.
+
+* gravity: :data:`GRAVITY`;
+* axle loads with longitudinal load transfer and a floor (seed 000 §3):
+  F_zf = m (g b - a_x h) / l, F_zr = m (g a + a_x h) / l, each kept above
+  :data:`LOAD_FLOOR` x its static value;
+* the brush tire's saturation slip angle of an axle (seed 000 §3):
+  alpha_sat = arctan(3 mu F_z kappa / C), kappa = sqrt(1 - (F_x / (mu F_z))^2);
+* the understeer gradient of the linear single-track model:
+  K = m / l^2 (b / C_f - a / C_r) [s^2/m^2], r_ss = v delta / (l (1 + K v^2)).
+
+Each formula is written once with numpy operations, so the same function compiles for the
+scalar kernels and runs on numpy arrays: ``axle_loads(...)`` inside numba code,
+``axle_loads_array(...)`` (its pure-Python original, ``.py_func``) on arrays.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fourws_gym.physics import layout as L
+from fourws_gym.physics._jit import jit
+
+__all__ = [
+    "GRAVITY",
+    "KAPPA_MIN_RATIO",
+    "LOAD_FLOOR",
+    "alpha_sat_array",
+    "alpha_sat_axle",
+    "axle_loads",
+    "axle_loads_array",
+    "axle_loads_row",
+    "longitudinal_split",
+    "understeer_gradient",
+    "understeer_gradient_row",
+]
+
+GRAVITY = 9.81  # [m/s^2]
+LOAD_FLOOR = 0.05  # minimum axle (and wheel) load as a share of its static value [-]
+# |F_x| / (mu F_z) is kept below this, so that kappa = sqrt(1 - q^2) stays > 0.0999
+KAPPA_MIN_RATIO = 0.995
+
+
+@jit(inline="always")
+def axle_loads(m: float, a: float, b: float, h: float, ax: float) -> tuple[float, float]:
+    """(F_zf, F_zr) [N] of a vehicle of mass ``m`` [kg], CoG distances ``a``, ``b`` and height
+    ``h`` [m] at longitudinal acceleration ``ax`` [m/s^2], each axle at least
+    :data:`LOAD_FLOOR` of its static load."""
+    ll = a + b
+    fzf_s = m * GRAVITY * b / ll
+    fzr_s = m * GRAVITY * a / ll
+    dz = m * ax * h / ll
+    return np.maximum(fzf_s - dz, LOAD_FLOOR * fzf_s), np.maximum(fzr_s + dz, LOAD_FLOOR * fzr_s)
+
+
+@jit(inline="always")
+def axle_loads_row(p: np.ndarray, ax: float) -> tuple[float, float]:
+    """:func:`axle_loads` of the vehicle in parameter row ``p``."""
+    return axle_loads(p[L.P_M], p[L.P_A], p[L.P_B], p[L.P_H], ax)
+
+
+@jit(inline="always")
+def longitudinal_split(p: np.ndarray, fx: float) -> tuple[float, float]:
+    """(F_xf, F_xr) [N]: the total longitudinal force ``fx`` split by ``drive_split_front``
+    when driving (fx >= 0) or ``brake_split_front`` when braking."""
+    split = p[L.P_SPLIT] if fx >= 0.0 else p[L.P_BSPLIT]
+    return split * fx, (1.0 - split) * fx
+
+
+@jit(inline="always")
+def alpha_sat_axle(fz: float, fx: float, mu: float, c: float) -> float:
+    """Brush saturation slip angle [rad] of an axle: arctan(3 mu F_z kappa / C), kappa from its
+    longitudinal force ``fx`` [N] (|F_x| / (mu F_z) capped at :data:`KAPPA_MIN_RATIO`); at
+    least 1e-6 rad."""
+    fmax = mu * fz
+    q = np.minimum(np.abs(fx) / np.maximum(fmax, 1.0e-300), KAPPA_MIN_RATIO)
+    return np.maximum(np.arctan(3.0 * fmax * np.sqrt(1.0 - q * q) / c), 1.0e-6)
+
+
+@jit(inline="always")
+def understeer_gradient(m: float, a: float, b: float, cf: float, cr: float) -> float:
+    """K = m / l^2 (b / C_f - a / C_r) [s^2/m^2] (C_f, C_r positive axle stiffnesses [N/rad])."""
+    ll = a + b
+    return m / (ll * ll) * (b / cf - a / cr)
+
+
+@jit(inline="always")
+def understeer_gradient_row(p: np.ndarray) -> float:
+    """:func:`understeer_gradient` of the vehicle in parameter row ``p``."""
+    return understeer_gradient(p[L.P_M], p[L.P_A], p[L.P_B], p[L.P_CF], p[L.P_CR])
+
+
+# the same formulas on numpy arrays (broadcasting), for the controllers and plotting
+axle_loads_array = axle_loads.py_func
+alpha_sat_array = alpha_sat_axle.py_func

@@ -1,0 +1,303 @@
+"""FourWS-v0's task kernel (numba): transition, info, observation, termination and reward as
+separate row functions, composed by :func:`env_reset` and :func:`env_step` over N envs.
+
+* transition (:func:`transition_row`): the maneuver's inputs at time t (driver steer,
+  speed target, road friction), the instrumented vehicle (:mod:`fourws_gym.instrumented`),
+  the driver's linear reference model, the driver input of the next step;
+* info (:func:`info_row`): every reported quantity of the new state (true and estimated);
+* observation (:func:`observe_row`): a pure function of the info row (what the ECU has);
+* termination (:func:`termination_row`): spin-out or stall;
+* reward: :func:`~fourws_gym.task.reward.stability_reward_row` (the default) or, for any
+  other :class:`~fourws_gym.task.reward.RewardFunction`, Python after the kernel.
+
+The single env calls the kernel with N = 1, the vector env with N = num_envs: one code path.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fourws_gym import instrumented as V
+from fourws_gym import maneuvers as M
+from fourws_gym import spec
+from fourws_gym.curriculum import sample_scenario
+from fourws_gym.physics import layout as L
+from fourws_gym.physics._jit import jit
+from fourws_gym.physics.common import GRAVITY
+from fourws_gym.physics.reference import ref_step_row
+from fourws_gym.task.reward import stability_reward_row
+
+INFO_NAMES = spec.INFO_NAMES
+NINFO = len(INFO_NAMES)
+_I = {name: j for j, name in enumerate(INFO_NAMES)}
+(
+    I_BETA, I_R, I_VX, I_BETA_HAT, I_R_HAT, I_VX_HAT, I_DF, I_DR, I_RREF, I_MU, I_INSIDE,
+    I_MARGIN, I_COST, I_FYF, I_FYR, I_T, I_AY, I_DFD, I_OV, I_MZ, I_MARGIN_FWS, I_ALPHA_F,
+    I_ALPHA_R, I_X, I_Y, I_PSI, I_SW, I_RREF_OBS, I_MU_OBS, I_FZF, I_FZR, I_MARGIN_HAT,
+    I_AFS, I_ARS, I_RMAX, I_RREF_LIN, I_AY_M, I_R_M, I_AX_M, I_UF_HAT, I_UR_HAT, I_UY_HAT,
+    I_BETA_OBS, I_R_OBS, I_VX_OBS, I_AX,
+) = (_I[n] for n in INFO_NAMES)
+NOBS = len(spec.FOURWS_OBS)
+OBS_LIMIT = spec.OBS_LIMIT
+_SCALES = spec.FOURWS_OBS.scales
+S_BETA, S_R, S_VX, S_ACC, S_DELTA = _SCALES[0], _SCALES[1], _SCALES[2], _SCALES[3], _SCALES[5]
+
+# ---- task config row ------------------------------------------------------------------------
+C_BETA_LIMIT = 0  # spin-out sideslip [rad]
+C_TRUE_STATE = 1  # 1: observe the true (beta, r, v_x) instead of the EKF's
+C_USE_OV = 2  # 1: the agent commands the front overlay
+C_USE_REAR = 3
+C_USE_MZ = 4
+C_RANDOM = 5  # 1: draw each episode from the curriculum
+C_BUILTIN_REWARD = 6  # 1: the kernel computes StabilityReward; 0: Python does
+NCFG = 7
+
+# ---- per-env task state row -----------------------------------------------------------------
+X_T = 0  # time [s]
+X_SW = 1  # driver's steering-wheel angle for the next step [rad]
+X_REF_B = 2  # reference model beta [rad]
+X_REF_R = 3  # reference model r [rad/s]
+X_PREV_A = 4  # previous action (3)
+NAUX = 7
+
+
+@jit(inline="always")
+def _clip(v: float, lo: float, hi: float) -> float:
+    return min(max(v, lo), hi)
+
+
+@jit
+def info_row(
+    x: np.ndarray, act: np.ndarray, xh: np.ndarray, ecu: np.ndarray, out: np.ndarray,
+    env: np.ndarray, aux: np.ndarray, p: np.ndarray, pn: np.ndarray, cfg: np.ndarray, mu: float,
+    info: np.ndarray,
+) -> None:
+    """Every reported quantity of one env's current state into its info row."""
+    dfd = aux[X_SW] / pn[L.P_RATIO]
+    df = dfd + act[L.A_OVERLAY]
+    dr = act[L.A_REAR]
+    if cfg[C_TRUE_STATE] > 0.5:
+        b_o = out[L.O_BETA]
+        r_o = x[L.X_R]
+        v_o = max(x[L.X_VX], pn[L.P_VMIN])
+    else:
+        b_o = xh[0]
+        r_o = xh[1]
+        v_o = xh[2]
+    mu_o = ecu[V.E_MU_OBS]
+    e = V.estimated_envelope_row(b_o, r_o, v_o, df, dr, mu_o, ecu[V.E_AX], pn)
+    rref_lin = aux[X_REF_R]
+    rmax_o = mu_o * GRAVITY / v_o
+    info[I_BETA] = out[L.O_BETA]
+    info[I_R] = x[L.X_R]
+    info[I_VX] = x[L.X_VX]
+    info[I_BETA_HAT] = xh[0]
+    info[I_R_HAT] = xh[1]
+    info[I_VX_HAT] = xh[2]
+    info[I_DF] = df
+    info[I_DR] = dr
+    info[I_RREF_LIN] = rref_lin
+    info[I_RREF] = _clip(rref_lin, -env[V.V_RMAX], env[V.V_RMAX])
+    info[I_MU] = mu
+    info[I_INSIDE] = 1.0 if env[V.V_MARGIN] >= 0.0 else 0.0
+    info[I_MARGIN] = env[V.V_MARGIN]
+    info[I_COST] = 0.0 if env[V.V_MARGIN] >= 0.0 else 1.0
+    info[I_FYF] = out[L.O_FYF]
+    info[I_FYR] = out[L.O_FYR]
+    info[I_T] = aux[X_T]
+    info[I_AY] = out[L.O_AY]
+    info[I_AX] = out[L.O_AX]
+    info[I_DFD] = dfd
+    info[I_OV] = act[L.A_OVERLAY]
+    info[I_MZ] = out[L.O_MZ]
+    info[I_MARGIN_FWS] = env[V.V_MARGIN_FWS]
+    info[I_ALPHA_F] = out[L.O_ALPHA_F]
+    info[I_ALPHA_R] = out[L.O_ALPHA_R]
+    info[I_X] = x[L.X_X]
+    info[I_Y] = x[L.X_Y]
+    info[I_PSI] = x[L.X_PSI]
+    info[I_SW] = aux[X_SW]
+    info[I_RREF_OBS] = _clip(rref_lin, -rmax_o, rmax_o)
+    info[I_MU_OBS] = mu_o
+    info[I_FZF] = out[L.O_FZF]
+    info[I_FZR] = out[L.O_FZR]
+    info[I_MARGIN_HAT] = e[3]
+    info[I_AFS] = env[V.V_AFS]
+    info[I_ARS] = env[V.V_ARS]
+    info[I_RMAX] = env[V.V_RMAX]
+    info[I_AY_M] = ecu[V.E_AY]
+    info[I_R_M] = ecu[V.E_R]
+    info[I_AX_M] = ecu[V.E_AX]
+    info[I_UF_HAT] = e[0]
+    info[I_UR_HAT] = e[1]
+    info[I_UY_HAT] = e[2]
+    info[I_BETA_OBS] = b_o
+    info[I_R_OBS] = r_o
+    info[I_VX_OBS] = v_o
+
+
+@jit
+def observe_row(info: np.ndarray, p: np.ndarray, obs: np.ndarray) -> None:
+    """FourWS-v0's observation (:data:`fourws_gym.spec.FOURWS_OBS`) from an info row; ``p``
+    gives the actuator limits."""
+    lim = OBS_LIMIT
+    obs[0] = _clip(info[I_BETA_OBS] / S_BETA, -lim, lim)
+    obs[1] = _clip(info[I_R_OBS] / S_R, -lim, lim)
+    obs[2] = _clip(info[I_VX_OBS] / S_VX, -lim, lim)
+    obs[3] = _clip(info[I_AY_M] / S_ACC, -lim, lim)
+    obs[4] = _clip(info[I_R_M] / S_R, -lim, lim)
+    obs[5] = _clip(info[I_DFD] / S_DELTA, -lim, lim)
+    obs[6] = info[I_DR] / p[L.P_RMAX] if p[L.P_RMAX] > 0.0 else 0.0
+    obs[7] = info[I_OV] / p[L.P_OMAX] if p[L.P_OMAX] > 0.0 else 0.0
+    obs[8] = info[I_MZ] / p[L.P_MMAX] if p[L.P_MMAX] > 0.0 else 0.0
+    obs[9] = _clip(info[I_RREF_OBS] / S_R, -lim, lim)
+    obs[10] = _clip(info[I_UF_HAT], -lim, lim)
+    obs[11] = _clip(info[I_UR_HAT], -lim, lim)
+    obs[12] = _clip(info[I_UY_HAT], -lim, lim)
+    obs[13] = _clip(info[I_MARGIN_HAT], -lim, 1.0)
+    obs[14] = _clip(info[I_MU_OBS], -lim, lim)
+    obs[15] = _clip(info[I_AX_M] / S_ACC, -lim, lim)
+
+
+@jit(inline="always")
+def termination_row(info: np.ndarray, p: np.ndarray, cfg: np.ndarray) -> bool:
+    """Spin-out (|beta| > the spin limit) or stall (v_x below the model's minimum speed)."""
+    return abs(info[I_BETA]) > cfg[C_BETA_LIMIT] or info[I_VX] < p[L.P_VMIN]
+
+
+@jit
+def transition_row(
+    s: np.ndarray, tab: np.ndarray, cmd: np.ndarray, x: np.ndarray, act: np.ndarray,
+    xh: np.ndarray, P: np.ndarray, ecu: np.ndarray, aux: np.ndarray, out: np.ndarray,
+    env: np.ndarray, p: np.ndarray, pn: np.ndarray, vc: np.ndarray, cfg: np.ndarray,
+    key: np.int64, episode: np.int64, k: np.int64, unow: np.ndarray, A: np.ndarray,
+    Pp: np.ndarray, T: np.ndarray, qd: np.ndarray, rd: np.ndarray,
+) -> float:
+    """One control step of one env with actuator commands ``cmd`` (SI); ``k`` is the new
+    step count. Returns the road friction at the new time."""
+    dt = vc[V.VC_DT]
+    t = aux[X_T]
+    dfd = aux[X_SW] / p[L.P_RATIO]
+    vt, ap = M.speed_at(s, tab, t)
+    mu = M.friction_at(s, tab, t)
+    t1 = k * dt
+    mu1 = M.friction_at(s, tab, t1)
+    V.instrumented_step_row(
+        x, act, cmd, dfd, vt, ap, mu, mu1, p, pn, vc, xh, P, ecu, out, env, key, episode, k,
+        unow, A, Pp, T, qd, rd,
+    )
+    aux[X_T] = t1
+    # the driver's intended response: linear reference driven by this step's steer
+    v_ref = max(x[L.X_VX], pn[L.P_VMIN]) if cfg[C_TRUE_STATE] > 0.5 else xh[2]
+    rb, rr = ref_step_row(aux[X_REF_B], aux[X_REF_R], dfd, v_ref, pn, dt)
+    aux[X_REF_B] = rb
+    aux[X_REF_R] = rr
+    # the driver's steer for the next step (shown in the observation)
+    aux[X_SW] = M.driver_input(s, tab, x, t1, pn)
+    return mu1
+
+
+@jit
+def env_reset(
+    mask: np.ndarray, key: np.ndarray, episode: np.ndarray, step: np.ndarray,
+    scen: np.ndarray, tab: np.ndarray, template: np.ndarray, p: np.ndarray, pn: np.ndarray,
+    cfg: np.ndarray, cu: np.ndarray, vc: np.ndarray, x: np.ndarray, act: np.ndarray,
+    xh: np.ndarray, P: np.ndarray, ecu: np.ndarray, aux: np.ndarray, out: np.ndarray,
+    env: np.ndarray, obs: np.ndarray, info: np.ndarray, rew_terms: np.ndarray,
+) -> None:
+    """Reset the envs where ``mask`` is true (``episode`` must already be set)."""
+    for i in range(mask.shape[0]):
+        if not mask[i]:
+            continue
+        s = scen[i]
+        if cfg[C_RANDOM] > 0.5:
+            sample_scenario(key[i], episode[i], cu, pn[i], s)
+        else:
+            for j in range(s.shape[0]):
+                s[j] = template[i, j]
+        for j in range(L.NP):
+            p[i, j] = pn[i, j]
+        p[i, L.P_M] = pn[i, L.P_M] * s[M.S_RAND_M]
+        p[i, L.P_IZ] = pn[i, L.P_IZ] * s[M.S_RAND_IZ]
+        p[i, L.P_A] = pn[i, L.P_A] - s[M.S_RAND_A]
+        p[i, L.P_B] = pn[i, L.P_B] + s[M.S_RAND_A]
+        p[i, L.P_CF] = pn[i, L.P_CF] * s[M.S_RAND_CF]
+        p[i, L.P_CR] = pn[i, L.P_CR] * s[M.S_RAND_CR]
+        step[i] = 0
+        for j in range(L.NX):
+            x[i, j] = 0.0
+        x[i, L.X_VX] = s[M.S_V0]
+        x[i, L.X_X] = s[M.S_X0]
+        for j in range(NAUX):
+            aux[i, j] = 0.0
+        mu = M.friction_at(s, tab[i], 0.0)
+        vt, ap = M.speed_at(s, tab[i], 0.0)
+        aux[i, X_SW] = M.driver_input(s, tab[i], x[i], 0.0, pn[i])
+        V.instrumented_reset_row(
+            x[i], act[i], xh[i], P[i], ecu[i], out[i], env[i], aux[i, X_SW] / p[i, L.P_RATIO],
+            vt, ap, mu, p[i], pn[i], vc, key[i], episode[i],
+        )
+        info_row(x[i], act[i], xh[i], ecu[i], out[i], env[i], aux[i], p[i], pn[i], cfg, mu, info[i])
+        observe_row(info[i], p[i], obs[i])
+        for j in range(rew_terms.shape[1]):
+            rew_terms[i, j] = 0.0
+
+
+@jit
+def env_step(
+    action: np.ndarray, autoreset: np.ndarray, key: np.ndarray, episode: np.ndarray,
+    step: np.ndarray, scen: np.ndarray, tab: np.ndarray, template: np.ndarray, p: np.ndarray,
+    pn: np.ndarray, cfg: np.ndarray, cu: np.ndarray, vc: np.ndarray, rw: np.ndarray,
+    x: np.ndarray, act: np.ndarray, xh: np.ndarray, P: np.ndarray, ecu: np.ndarray,
+    aux: np.ndarray, out: np.ndarray, env: np.ndarray, obs: np.ndarray, info: np.ndarray,
+    rew_terms: np.ndarray, reward: np.ndarray, terminated: np.ndarray, truncated: np.ndarray,
+) -> None:
+    """Advance every env by one control step (envs flagged ``autoreset`` reset instead: the
+    NEXT_STEP autoreset of the vector env).
+
+    ``action`` is (N, 3) in [-1, 1]: (front overlay, rear steer, yaw moment), zero for the
+    actuators the agent does not command. The reward and its terms are computed here for
+    the built-in reward (``cfg[C_BUILTIN_REWARD]``), else left at zero for Python.
+    """
+    n = action.shape[0]
+    unow, A, Pp, T, qd, rd = V.instrumented_scratch(vc)
+    cmd = np.empty(3)
+    one = np.ones(1, dtype=np.bool_)
+    n_used = cfg[C_USE_OV] + cfg[C_USE_REAR] + cfg[C_USE_MZ]
+    builtin = cfg[C_BUILTIN_REWARD] > 0.5
+    for i in range(n):
+        if autoreset[i]:
+            episode[i] += 1
+            env_reset(
+                one, key[i : i + 1], episode[i : i + 1], step[i : i + 1], scen[i : i + 1],
+                tab[i : i + 1], template[i : i + 1], p[i : i + 1], pn[i : i + 1], cfg, cu, vc,
+                x[i : i + 1], act[i : i + 1], xh[i : i + 1], P[i : i + 1], ecu[i : i + 1],
+                aux[i : i + 1], out[i : i + 1], env[i : i + 1], obs[i : i + 1], info[i : i + 1],
+                rew_terms[i : i + 1],
+            )
+            reward[i] = 0.0
+            terminated[i] = False
+            truncated[i] = False
+            continue
+        s = scen[i]
+        cmd[L.A_OVERLAY] = action[i, 0] * p[i, L.P_OMAX]
+        cmd[L.A_REAR] = action[i, 1] * p[i, L.P_RMAX]
+        cmd[L.A_MZ] = action[i, 2] * p[i, L.P_MMAX]
+        step[i] += 1
+        mu1 = transition_row(
+            s, tab[i], cmd, x[i], act[i], xh[i], P[i], ecu[i], aux[i], out[i], env[i], p[i],
+            pn[i], vc, cfg, key[i], episode[i], step[i], unow, A, Pp, T, qd, rd,
+        )
+        info_row(x[i], act[i], xh[i], ecu[i], out[i], env[i], aux[i], p[i], pn[i], cfg, mu1, info[i])
+        observe_row(info[i], p[i], obs[i])
+        term = termination_row(info[i], p[i], cfg)
+        if builtin:
+            reward[i] = stability_reward_row(
+                info[i], action[i], aux[i, X_PREV_A : X_PREV_A + 3], n_used, term, rw, rew_terms[i]
+            )
+        else:
+            reward[i] = 0.0
+        for j in range(3):
+            aux[i, X_PREV_A + j] = action[i, j]
+        terminated[i] = term
+        truncated[i] = (not term) and (aux[i, X_T] >= s[M.S_DURATION] - 1.0e-9)
