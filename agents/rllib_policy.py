@@ -18,10 +18,11 @@
   numpy; loading needs only torch (to read the file), not Ray.
 
 Both give ``predict(obs, state=None, episode_start=None, deterministic=True) -> (action,
-None)`` for one observation ``(16,)`` or a batch ``(N, 16)``; actions are float32 in
-[-1, 1]. Deterministic actions are the Gaussian mean (PPO, as RLlib's ``explore=False``) or
-``tanh`` of it (SAC, as SB3; RLlib 2.60's ``explore=False`` SAC action is the unsquashed mean
-clipped to [-1, 1], which is not what the policy was trained to output).
+None)`` for one observation ``(16,)`` or a batch ``(N, 16)`` (FourWS-v0's observation,
+:data:`fourws_gym.spec.FOURWS_OBS`); actions are float32 in [-1, 1]. Deterministic actions
+are the Gaussian mean (PPO, as RLlib's ``explore=False``) or ``tanh`` of it (SAC, as SB3;
+RLlib 2.60's ``explore=False`` SAC action is the unsquashed mean clipped to [-1, 1], which is
+not what the policy was trained to output).
 :func:`export_policy` checks that the exported file reproduces the RLModule's deterministic
 actions before it writes the file.
 """
@@ -35,6 +36,8 @@ from pathlib import Path
 from typing import Any, cast
 
 import numpy as np
+
+from fourws_gym.spec import FOURWS_OBS, OBS_LIMIT
 
 __all__ = [
     "FORMAT",
@@ -107,7 +110,7 @@ class _SB3Interface:
     def observation_space(self) -> Any:
         from gymnasium import spaces
 
-        return spaces.Box(-5.0, 5.0, (self.obs_dim,), dtype=np.float32)
+        return spaces.Box(-OBS_LIMIT, OBS_LIMIT, (self.obs_dim,), dtype=np.float32)
 
     @property
     def action_space(self) -> Any:
@@ -322,6 +325,8 @@ class RLModulePolicy(_SB3Interface):
             log_std = cand[0].detach().cpu().numpy()
         meta = {**self.meta, "algo": self.algo, "source": str(self.checkpoint),
                 "env_kwargs": self.env_kwargs}
+        if self.obs_dim == len(FOURWS_OBS):
+            meta["observation"] = list(FOURWS_OBS.names)  # the layout it was trained on
         return MLPPolicy([(w, b, a) for w, b, a in layers], self.action_dim, squash,
                          self.obs_mean, self.obs_std, self.obs_clip, log_std, meta)
 
@@ -450,7 +455,7 @@ def export_policy(checkpoint: str | Path, out: str | Path, check: bool = True) -
         rng = np.random.default_rng(0)
         obs = [rng.uniform(-2.0, 2.0, (256, src.obs_dim)).astype(np.float32)]
         try:
-            from fourws_gym.envs.vector_env import FourWSVectorEnv
+            from fourws_gym.envs import FourWSVectorEnv
 
             env = FourWSVectorEnv(64, **src.env_kwargs)
             o, _ = env.reset(seed=0)

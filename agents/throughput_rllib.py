@@ -37,7 +37,7 @@ __all__ = ["bare_env_throughput", "main", "runner_throughput"]
 
 def bare_env_throughput(num_envs: int, steps: int = 200, **env_kwargs: Any) -> float:
     """Env steps/s of ``FourWSVectorEnv`` alone (random actions), in this process."""
-    from fourws_gym.envs.vector_env import FourWSVectorEnv
+    from fourws_gym.envs import FourWSVectorEnv
 
     env = FourWSVectorEnv(num_envs, **env_kwargs)
     env.reset(seed=0)

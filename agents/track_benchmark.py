@@ -1,6 +1,6 @@
 """Benchmark of FourWSTrack-v0: the analytic path followers (and any SB3 agent) on the track.
 
-    python -m agents.track_benchmark                       # -> reports/benchmark/track/
+    python -m agents.track_benchmark                       # -> runs/benchmark/track/
     python -m agents.track_benchmark --agent runs/ppo_track/model.zip --algo ppo
     python -m agents.track_benchmark --out /tmp/track --seeds 0 1 2
 
@@ -34,11 +34,11 @@ import numpy as np
 
 import fourws_gym  # noqa: F401  (registers FourWSTrack-v0)
 from fourws_gym.controllers.track import TrackFollower
-from fourws_gym.envs.track_env import FourWSTrackEnv
+from fourws_gym.envs.track import FourWSTrackEnv
 
 __all__ = ["SCENARIOS", "run_track_benchmark"]
 
-DEFAULT_OUT = Path("reports/benchmark/track")
+DEFAULT_OUT = Path("runs/benchmark/track")
 SCENARIOS: dict[str, dict[str, Any]] = {
     "racetrack": {"scenario": "racetrack"},
     "racetrack_limit": {"scenario": "racetrack", "target_speed": 12.6},

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import inspect
 import json
 import os
 import shutil
@@ -144,21 +143,19 @@ def load_config(path: str | Path, overrides: dict[str, Any] | None = None) -> Tr
 
 
 def _check_algo_kwargs(cfg: TrainConfig, where: str) -> None:
-    cls = _algo_class(cfg.algo)
-    params = inspect.signature(cls.__init__).parameters
-    reserved = {"self", "policy", "env", "seed", "tensorboard_log", "verbose", "device", "_init_setup_model"}
-    valid = sorted(set(params) - reserved)
-    for key, value in cfg.algo_kwargs.items():
-        if key not in valid:
-            raise ValueError(f"{where}: algo_kwargs: unknown key {key!r} for {cls.__name__}; valid: {valid}")
-        if isinstance(value, str) and key not in ("gradient_steps", "ent_coef", "target_entropy", "train_freq"):
-            try:
-                float(value)
-            except ValueError:
-                continue
-            raise ValueError(
-                f"{where}: algo_kwargs.{key}={value!r} is a string (PyYAML reads 1e5 as a string: write 1.0e+5)"
-            )
+    """Every SB3 argument's name, type and range (:mod:`agents.sb3_args`), before anything
+    is created."""
+    from agents.sb3_args import parse_algo_kwargs
+
+    parse_algo_kwargs(cfg.algo, cfg.algo_kwargs, cfg.n_envs, where)
+
+
+def algo_kwargs(cfg: TrainConfig) -> dict[str, Any]:
+    """The SB3 constructor keyword arguments of the config (schedules and activation classes
+    resolved)."""
+    from agents.sb3_args import parse_algo_kwargs
+
+    return parse_algo_kwargs(cfg.algo, cfg.algo_kwargs, cfg.n_envs, "config").to_sb3()
 
 
 def _check_env(cfg: TrainConfig, where: str) -> None:
@@ -480,7 +477,8 @@ def train(
         print(f"resuming {run} from {resume_from.name} at {done} timesteps", flush=True)
     else:
         model = cls(
-            cfg.policy, env, seed=cfg.seed, tensorboard_log=str(run / "tb"), verbose=0, device="cpu", **cfg.algo_kwargs
+            cfg.policy, env, seed=cfg.seed, tensorboard_log=str(run / "tb"), verbose=0, device="cpu",
+            **algo_kwargs(cfg),
         )
         done = 0
     remaining = cfg.total_timesteps - done

@@ -11,8 +11,10 @@ so one ``env.step`` advances all of its cars in one kernel call. Without ``--add
 Ray instance is started; with ``--address HOST:PORT`` (or ``auto``) the run joins an existing
 cluster (``ray start --head`` on the head node, ``ray start --address HOST:PORT`` on the others).
 
-The config file is validated strictly before Ray starts: an unknown key, an RLlib training
-argument that the algorithm does not have, or an env argument ``FourWSEnv`` rejects is an error.
+The config file is validated strictly before Ray starts (:mod:`fourws_gym.config`, the
+project's one config loader): an unknown key, a value of the wrong type or range, an RLlib
+training argument that the algorithm does not have, or an env argument ``FourWSEnv`` rejects is
+an error. ``1e5`` in the YAML is a number.
 
 A run writes ``runs/<env>__rllib-<algo>__<seed>__<time>/`` with
 
@@ -34,6 +36,7 @@ reward-weight-independent envelope statistics that the sweep ranks trials by.
 from __future__ import annotations
 
 import argparse
+import copy
 import csv
 import datetime as _dt
 import inspect
@@ -43,17 +46,24 @@ import shutil
 import sys
 import time
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import yaml
+from gymnasium.vector import AutoresetMode
 
-from fourws_gym import maneuvers as M
-from fourws_gym.envs import kernel as K
-from fourws_gym.envs.fourws_env import FourWSEnv
-from fourws_gym.envs.vector_env import FourWSVectorEnv
+from fourws_gym.config import (
+    check_choice,
+    check_int,
+    check_range,
+    from_dict,
+    merge,
+    read_yaml,
+    to_dict,
+)
+from fourws_gym.envs import FourWSEnv, FourWSVectorEnv
 
 __all__ = [
     "ALGOS",
@@ -63,6 +73,7 @@ __all__ = [
     "RLlibTrainConfig",
     "build_algo_config",
     "config_from_dict",
+    "episode_steps",
     "fourws_metrics",
     "init_ray",
     "load_config",
@@ -90,13 +101,21 @@ DEFAULT_MODEL: dict[str, dict[str, Any]] = {
 # ---------------------------------------------------------------------------------------------
 # config
 # ---------------------------------------------------------------------------------------------
-@dataclass
+MAX_COUNT = 10**12  # upper bound of step / iteration counts
+
+
+@dataclass(frozen=True)
 class RLlibTrainConfig:
-    """One RLlib training run (``configs/train/rllib_*.yaml``; keys are these field names)."""
+    """One RLlib training run (``configs/train/rllib_*.yaml``; keys are these field names).
+
+    Built strictly by :func:`config_from_dict` / :func:`load_config` (through
+    :func:`fourws_gym.config.from_dict`: unknown keys, wrong types and out-of-range values
+    are errors naming the key); the checks here need neither Ray nor an env.
+    """
 
     env_id: str = "FourWS-v0"
     """registered env id (FourWS-v0: the one with a native vector env)"""
-    algo: str = "ppo"
+    algo: Literal["ppo", "sac"] = "ppo"
     """ppo | sac"""
     seed: int = 0
     """RLlib seed; env runner k seeds its cars from seed + k (see :func:`spread_seed`)"""
@@ -139,11 +158,76 @@ class RLlibTrainConfig:
     model: dict[str, Any] = field(default_factory=dict)
     """RLlib ``DefaultModelConfig`` fields (subset: see MODEL_KEYS)"""
 
+    def __post_init__(self) -> None:
+        check_choice("env_id", self.env_id, ENV_IDS)
+        check_choice("algo", self.algo, ALGOS)
+        check_int("seed", self.seed, 0, 2**31 - 1)
+        for name in ("total_timesteps", "stop_iters", "checkpoint_interval", "keep_checkpoints"):
+            check_int(name, getattr(self, name), 0, MAX_COUNT)
+        check_int("num_env_runners", self.num_env_runners, 0, 100_000)
+        check_int("num_learners", self.num_learners, 0, 10_000)
+        check_int("num_envs_per_env_runner", self.num_envs_per_env_runner, 1, 65_536)
+        check_int("torch_threads", self.torch_threads, 1, 1024)
+        check_int("learner_torch_threads", self.learner_torch_threads, 0, 1024)
+        for name in ("num_cpus_per_env_runner", "num_cpus_for_main_process", "num_gpus_per_learner"):
+            check_range(name, getattr(self, name), 0.0, 1024.0)
+        for name in ("obs_normalization", "env_infos", "export_policy"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name}={getattr(self, name)!r} must be true or false")
+        rfl = self.rollout_fragment_length
+        if rfl != "auto":
+            if isinstance(rfl, str):
+                raise ValueError(f"rollout_fragment_length={rfl!r} must be 'auto' or an integer >= 1")
+            check_int("rollout_fragment_length", rfl, 1, 1_000_000)
+        if self.algo == "sac" and rfl == "auto":
+            raise ValueError("rollout_fragment_length='auto': SAC needs an integer rollout_fragment_length")
+        if self.total_timesteps == 0 and self.stop_iters == 0:
+            raise ValueError("total_timesteps=0 and stop_iters=0: set one of them (both 0: no end)")
+        for name in ("env_kwargs", "algo_kwargs", "model"):
+            value = getattr(self, name)
+            if not isinstance(value, Mapping):
+                raise ValueError(f"{name}={value!r} must be a mapping")
+            bad = [k for k in value if not isinstance(k, str)]
+            if bad:
+                raise ValueError(f"{name}: keys must be strings, got {bad!r}")
+            # a private deep copy in plain Python types (numpy scalars of Tune samples
+            # included), so the config writes as YAML and no caller's dict aliases it
+            object.__setattr__(self, name, _plain(value))
+        for bad in ("num_envs", "render_mode"):
+            if bad in self.env_kwargs:
+                raise ValueError(f"env_kwargs.{bad} is set by the trainer, remove it")
+        self._check_model()
+
+    def _check_model(self) -> None:
+        unknown = sorted(set(self.model) - set(MODEL_KEYS))
+        if unknown:
+            raise ValueError(f"model: unknown key(s) {unknown}; valid: {list(MODEL_KEYS)}")
+        m = self.resolved_model()
+        for key in ("fcnet_activation", "head_fcnet_activation"):
+            if key in m:
+                check_choice(f"model.{key}", m[key], ACTIVATIONS)
+        for key in ("fcnet_hiddens", "head_fcnet_hiddens"):
+            if key in m:
+                hid = m[key]
+                if not isinstance(hid, list):
+                    raise ValueError(f"model.{key}={hid!r} must be a list of integers >= 1")
+                for i, h in enumerate(hid):
+                    check_int(f"model.{key}[{i}]", h, 1, 1_000_000)
+        for key in ("free_log_std", "vf_share_layers"):
+            if key in m and not isinstance(m[key], bool):
+                raise ValueError(f"model.{key}={m[key]!r} must be true or false")
+        if "log_std_clip_param" in m:
+            check_range("model.log_std_clip_param", m["log_std_clip_param"], 0.0, 1.0e6)
+        if self.algo == "sac" and m.get("free_log_std"):
+            raise ValueError("model.free_log_std=True is not supported by RLlib SAC")
+
     def resolved_model(self) -> dict[str, Any]:
-        return {**DEFAULT_MODEL[self.algo], **self.model}
+        """The RLlib ``DefaultModelConfig`` fields: this algorithm's defaults, then ``model``."""
+        return {**copy.deepcopy(DEFAULT_MODEL[self.algo]), **copy.deepcopy(self.model)}
 
     def as_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        """Plain Python types, round-tripping through YAML and :func:`config_from_dict`."""
+        return to_dict(self)
 
 
 def _training_arg_names(algo: str) -> set[str]:
@@ -177,93 +261,56 @@ def _algo_config_class(algo: str) -> Any:
 
 
 def config_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> RLlibTrainConfig:
-    """Validate and build a config; every problem raises ``ValueError`` naming the key."""
-    if not isinstance(data, Mapping):
-        raise ValueError(f"{source}: top level must be a mapping, not {type(data).__name__}")
-    valid = {f.name for f in fields(RLlibTrainConfig)}
-    unknown = sorted(set(data) - valid)
-    if unknown:
-        raise ValueError(f"{source}: unknown key(s) {unknown}; valid: {sorted(valid)}")
-    cfg = RLlibTrainConfig(**{k: _copy(v) for k, v in data.items()})
-    where = source
-    if cfg.env_id not in ENV_IDS:
-        raise ValueError(f"{where}: env_id={cfg.env_id!r}; valid: {list(ENV_IDS)}")
-    if cfg.algo not in ALGOS:
-        raise ValueError(f"{where}: algo={cfg.algo!r}; valid: {list(ALGOS)}")
-    for name in ("seed", "total_timesteps", "stop_iters", "num_env_runners", "num_learners",
-                 "checkpoint_interval", "keep_checkpoints", "learner_torch_threads"):
-        v = getattr(cfg, name)
-        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-            raise ValueError(f"{where}: {name}={v!r} must be an integer >= 0")
-    for name in ("num_envs_per_env_runner", "torch_threads"):
-        v = getattr(cfg, name)
-        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-            raise ValueError(f"{where}: {name}={v!r} must be an integer >= 1")
-    for name in ("num_cpus_per_env_runner", "num_cpus_for_main_process", "num_gpus_per_learner"):
-        v = getattr(cfg, name)
-        if isinstance(v, bool) or not isinstance(v, int | float) or not (0 <= v <= 1024):
-            raise ValueError(f"{where}: {name}={v!r} must be a number >= 0")
-    for name in ("obs_normalization", "env_infos", "export_policy"):
-        if not isinstance(getattr(cfg, name), bool):
-            raise ValueError(f"{where}: {name}={getattr(cfg, name)!r} must be true or false")
-    rfl = cfg.rollout_fragment_length
-    if not (rfl == "auto" or (isinstance(rfl, int) and not isinstance(rfl, bool) and rfl >= 1)):
-        raise ValueError(f"{where}: rollout_fragment_length={rfl!r} must be 'auto' or an int >= 1")
-    if cfg.algo == "sac" and rfl == "auto":
-        raise ValueError(f"{where}: SAC needs an integer rollout_fragment_length")
-    if cfg.total_timesteps == 0 and cfg.stop_iters == 0:
-        raise ValueError(f"{where}: set total_timesteps or stop_iters (both are 0: no end)")
-    for name in ("env_kwargs", "algo_kwargs", "model"):
-        if not isinstance(getattr(cfg, name), dict):
-            raise ValueError(f"{where}: {name} must be a mapping")
+    """Validate and build a config; every problem raises ``ValueError`` naming the key.
+
+    :func:`fourws_gym.config.from_dict` builds :class:`RLlibTrainConfig` (unknown keys, types,
+    ranges, defaults); then the checks that need Ray or an env: ``algo_kwargs`` names against
+    the algorithm's ``training()`` signature, and ``env_kwargs`` by building one ``FourWSEnv``.
+    """
+    cfg = from_dict(RLlibTrainConfig, data, source)
     # env kwargs: FourWSEnv's own checks (unknown argument -> TypeError, bad value -> ValueError)
-    for bad in ("num_envs", "render_mode"):
-        if bad in cfg.env_kwargs:
-            raise ValueError(f"{where}: env_kwargs.{bad} is set by the trainer, remove it")
     try:
         FourWSEnv(**cfg.env_kwargs).close()
-    except TypeError as e:
-        raise ValueError(f"{where}: env_kwargs: {e}") from None
-    except ValueError as e:
-        raise ValueError(f"{where}: env_kwargs: {e}") from None
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{source}: env_kwargs: {e}") from None
     # RLlib training kwargs
     allowed = _training_arg_names(cfg.algo)
     unknown = sorted(set(cfg.algo_kwargs) - allowed)
     if unknown:
         raise ValueError(
-            f"{where}: algo_kwargs: unknown key(s) {unknown} for RLlib {cfg.algo.upper()}; "
+            f"{source}: algo_kwargs: unknown key(s) {unknown} for RLlib {cfg.algo.upper()}; "
             f"valid: {sorted(allowed)}"
         )
-    unknown = sorted(set(cfg.model) - set(MODEL_KEYS))
-    if unknown:
-        raise ValueError(f"{where}: model: unknown key(s) {unknown}; valid: {list(MODEL_KEYS)}")
-    m = cfg.resolved_model()
-    for key in ("fcnet_activation", "head_fcnet_activation"):
-        if key in m and m[key] not in ACTIVATIONS:
-            raise ValueError(f"{where}: model.{key}={m[key]!r}; valid: {list(ACTIVATIONS)}")
-    for key in ("fcnet_hiddens", "head_fcnet_hiddens"):
-        if key in m and not (isinstance(m[key], list) and all(
-            isinstance(h, int) and not isinstance(h, bool) and h >= 1 for h in m[key]
-        )):
-            raise ValueError(f"{where}: model.{key}={m[key]!r} must be a list of ints >= 1")
-    if cfg.algo == "sac" and m.get("free_log_std"):
-        raise ValueError(f"{where}: model.free_log_std is not supported by RLlib SAC")
+    for key, value in cfg.algo_kwargs.items():
+        if isinstance(value, str) and _is_number_text(value):
+            raise ValueError(f"{source}: algo_kwargs.{key}={value!r} is a string, not a number")
     return cfg
 
 
-def _copy(v: Any) -> Any:
+def _is_number_text(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _plain(v: Any) -> Any:
+    """A deep copy in plain Python types (dicts, lists, Python scalars)."""
     if isinstance(v, Mapping):
-        return {k: _copy(x) for k, x in v.items()}
+        return {k: _plain(x) for k, x in v.items()}
     if isinstance(v, list | tuple):
-        return [_copy(x) for x in v]
+        return [_plain(x) for x in v]
+    if isinstance(v, np.generic):
+        return v.item()
     return v
 
 
 def load_config(path: str | Path) -> RLlibTrainConfig:
-    """Read and validate a YAML training config."""
-    with open(path, encoding="utf-8") as f:
-        data = yaml.safe_load(f)
-    return config_from_dict(data or {}, str(path))
+    """Read (:func:`fourws_gym.config.read_yaml`: ``1e5`` is a number) and validate a YAML
+    training config."""
+    data = read_yaml(path)
+    return config_from_dict(data if data is not None else {}, str(path))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -289,8 +336,9 @@ STAT_NAMES = ("steps", "outside_steps", "tracking_sum", "episodes", "spin_outs",
 class FourWSStats:
     """Reward-weight-independent counters over all cars of one env runner.
 
-    Per sampled step (the reset step of an autoreset is not counted): outside S_c (``cost``),
-    the tracking error ``min(((r - r_ref) / r_max)^2, 1)``, the sideslip term
+    Per sampled step (the reset step of an autoreset is not counted), from the env's public
+    info arrays: outside S_c (``cost``), the tracking error
+    ``min(((yaw_rate - yaw_rate_ref) / yaw_rate_max)^2, 1)``, the sideslip term
     ``min((beta / 5 deg)^2, 1)``, and the step as a fraction of its maneuver's full length
     (``episode_lengths``: driving time in full episodes); per ended episode: whether it spun
     out (terminated).
@@ -299,14 +347,50 @@ class FourWSStats:
     def __init__(self) -> None:
         self.v = np.zeros(len(STAT_NAMES))
 
+    def add(self, info: Mapping[str, Any], active: np.ndarray, terminated: np.ndarray,
+            truncated: np.ndarray, full_steps: np.ndarray) -> None:
+        """Count one vector-env step.
+
+        :param info: the step's info dict (arrays of shape (N,))
+        :param active: cars that stepped (False: the reset step of an autoreset)
+        :param terminated: the step's terminations
+        :param truncated: the step's truncations
+        :param full_steps: steps of each car's full episode
+        """
+        v = self.v
+        v[_S_STEPS] += np.count_nonzero(active)
+        v[_S_OUTSIDE] += float(np.asarray(info["cost"])[active].sum())
+        r = np.asarray(info["yaw_rate"])[active]
+        r_ref = np.asarray(info["yaw_rate_ref"])[active]
+        r_max = np.asarray(info["yaw_rate_max"])[active]
+        err = (r - r_ref) / np.maximum(r_max, 1e-6)
+        v[_S_TRACK] += float(np.minimum(err * err, 1.0).sum())
+        bn = np.asarray(info["beta"])[active] / math.radians(5.0)
+        v[_S_SIDESLIP] += float(np.minimum(bn * bn, 1.0).sum())
+        v[_S_EPLEN] += float(np.sum(1.0 / full_steps[active]))
+        v[_S_EPISODES] += np.count_nonzero((terminated | truncated) & active)
+        v[_S_SPINS] += np.count_nonzero(terminated & active)
+
     def pop(self) -> dict[str, float]:
         out = dict(zip(STAT_NAMES, self.v.tolist(), strict=True))
         self.v[:] = 0.0
         return out
 
 
+def episode_steps(env: FourWSVectorEnv) -> np.ndarray:
+    """Steps in each car's full episode: its maneuver's duration / dt, at least 1.
+
+    Constant per car (a fixed maneuver keeps its duration; ``scenario="random"`` always lasts
+    the curriculum's ``episode_duration``): :attr:`FourWSVectorEnv.episode_durations` / dt.
+    """
+    venv = env.unwrapped
+    return np.maximum(venv.episode_durations / float(venv.dt), 1.0)
+
+
 class RLlibFourWSVectorEnv(FourWSVectorEnv):
     """``FourWSVectorEnv`` as RLlib env runners use it (see the module docstring).
+
+    Autoreset: Gymnasium's NEXT_STEP (RLlib's convention), the vector env's default.
 
     :param num_envs: cars
     :param env_infos: return the per-step info dicts (False: ``{}``)
@@ -317,8 +401,13 @@ class RLlibFourWSVectorEnv(FourWSVectorEnv):
     def __init__(self, num_envs: int, env_infos: bool = False, torch_threads: int = 0,
                  **kwargs: Any) -> None:
         super().__init__(num_envs, **kwargs)
+        if self.autoreset_mode != AutoresetMode.NEXT_STEP:
+            raise ValueError(f"autoreset_mode={self.autoreset_mode!r}: RLlib env runners need NEXT_STEP")
         self.env_infos = bool(env_infos)
         self.stats = FourWSStats()
+        self.full_steps = episode_steps(self)
+        # cars whose episode ended on the last step: NEXT_STEP resets them on this one
+        self._ended = np.zeros(self.num_envs, dtype=np.bool_)
         if torch_threads > 0:
             import torch
 
@@ -328,23 +417,14 @@ class RLlibFourWSVectorEnv(FourWSVectorEnv):
         if isinstance(seed, int | np.integer):
             seed = spread_seed(int(seed), self.num_envs)
         obs, info = super().reset(seed=seed, options=options)
+        self._ended[:] = False
         return obs, (info if self.env_infos else {})
 
     def step(self, actions: np.ndarray) -> Any:
-        active = ~self._autoreset
+        active = ~self._ended
         obs, rew, terminated, truncated, info = super().step(actions)
-        c = self.core.info
-        v = self.stats.v
-        v[_S_STEPS] += np.count_nonzero(active)
-        v[_S_OUTSIDE] += float(c[active, K.I_COST].sum())
-        err = (c[active, K.I_R] - c[active, K.I_RREF]) / np.maximum(c[active, K.I_RMAX], 1e-6)
-        v[_S_TRACK] += float(np.minimum(err * err, 1.0).sum())
-        bn = c[active, K.I_BETA] / math.radians(5.0)
-        v[_S_SIDESLIP] += float(np.minimum(bn * bn, 1.0).sum())
-        full = self.core.scen[active, M.S_DURATION] / self.core.dt
-        v[_S_EPLEN] += float(np.sum(1.0 / np.maximum(full, 1.0)))
-        v[_S_EPISODES] += np.count_nonzero((terminated | truncated) & active)
-        v[_S_SPINS] += np.count_nonzero(terminated & active)
+        self.stats.add(info, active, terminated, truncated, self.full_steps)
+        np.logical_or(terminated, truncated, out=self._ended)
         return obs, rew, terminated, truncated, (info if self.env_infos else {})
 
 
@@ -635,18 +715,21 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 
 def config_with_overrides(args: argparse.Namespace) -> RLlibTrainConfig:
-    with open(args.config, encoding="utf-8") as f:
-        data = yaml.safe_load(f) or {}
-    if not isinstance(data, dict):
-        raise ValueError(f"{args.config}: expected a mapping at the top level")
+    """The config file with the command-line overrides applied, validated."""
+    data = read_yaml(args.config)
+    if data is None:
+        data = {}
+    if not isinstance(data, Mapping):
+        raise ValueError(f"{args.config}: expected a mapping at the top level, got {data!r}")
+    over: dict[str, Any] = {}
     for key in ("stop_iters", "total_timesteps", "num_env_runners", "num_envs_per_env_runner",
                 "seed"):
         v = getattr(args, key)
         if v is not None:
-            data[key] = v
+            over[key] = v
     if args.stop_iters is not None and args.total_timesteps is None:
-        data["total_timesteps"] = 0  # --stop-iters alone decides the end
-    return config_from_dict(data, args.config)
+        over["total_timesteps"] = 0  # --stop-iters alone decides the end
+    return config_from_dict(merge(data, over), args.config)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -10,6 +10,12 @@ keys are dotted paths into the training config (``env_kwargs.reward_weights.trac
 cluster's CPUs allow (each reserves its driver CPU plus its env runners, as RLlib's
 ``default_resource_request``), optionally under an ASHA scheduler.
 
+The sweep YAML (:class:`SweepConfig`) is validated strictly before Ray starts, by the
+project's one config loader (:mod:`fourws_gym.config`: unknown keys, types, ranges; ``1e5``
+is a number): the base training config with the overrides and the low and high corners of
+the search space must each be a valid training config, and their ``best_config.yaml`` a
+valid SB3 one.
+
 Trials are ranked by ``metric`` (default ``score`` = 1 - time_outside - tracking_error -
 spin_rate from :func:`agents.train_rllib.fourws_metrics`; comparable across reward weights,
 unlike the episode return), averaged over each trial's last ``rank_last_n`` iterations.
@@ -35,13 +41,15 @@ import datetime as _dt
 import math
 import sys
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import yaml
 
 from agents.train_rllib import (
+    PROGRESS_COLUMNS,
     RLlibTrainConfig,
     build_algo_config,
     config_from_dict,
@@ -50,101 +58,204 @@ from agents.train_rllib import (
     progress_row,
     save_checkpoint,
 )
+from fourws_gym.config import build, check_choice, check_int, from_dict, is_real, merge, read_yaml, to_dict
 
 __all__ = [
     "SB3_KEYS",
+    "SB3Settings",
     "SweepConfig",
     "load_sweep_config",
     "main",
     "run_sweep",
     "sample_spec",
+    "sweep_config_from_dict",
     "to_sb3_config",
 ]
 
-# the SB3 training-config keys best_config.yaml has (agents.train validates them strictly)
+# the SB3 training-config keys best_config.yaml has, in order (agents.train validates them
+# strictly; the keys of its TrainConfig left out take their defaults there)
 SB3_KEYS = (
     "env_id", "algo", "seed", "n_envs", "total_timesteps", "torch_threads", "vec_normalize",
     "checkpoint_interval", "eval_interval", "eval_seeds", "env_kwargs", "algo_kwargs",
-)
-SB3_DEFAULTS: dict[str, Any] = {
-    "n_envs": 8, "total_timesteps": 300_000, "torch_threads": 1, "vec_normalize": True,
-    "checkpoint_interval": 50_000, "eval_interval": 25_000, "eval_seeds": [0, 1],
-}
-SWEEP_KEYS = (
-    "base", "overrides", "search_space", "num_samples", "max_concurrent_trials", "metric",
-    "mode", "rank_last_n", "scheduler", "grace_period", "output_dir", "name", "sb3",
 )
 REPO_ROOT = Path(__file__).resolve().parent.parent
 SAMPLERS = ("uniform", "loguniform", "quniform", "randint", "choice", "grid")
 SEARCH_ROOTS = ("env_kwargs", "algo_kwargs", "model", "seed")
 RESULT_METRICS = ("score", "time_outside", "tracking_error", "sideslip", "spin_rate",
                   "episode_return_mean", "episode_len_mean", "env_steps", "iteration")
+# what a trial reports to Tune every iteration: the progress.csv columns
+TRIAL_METRICS = PROGRESS_COLUMNS
 
 
+@dataclass(frozen=True)
+class SB3Settings:
+    """The SB3 run settings of ``best_config.yaml`` that the sweep does not decide (the
+    ``sb3`` section; ranges as ``agents.train.TrainConfig``'s).
+
+    :param n_envs: parallel sub-envs
+    :param total_timesteps: environment steps in total
+    :param torch_threads: torch CPU threads
+    :param vec_normalize: normalize observations and rewards with VecNormalize
+    :param checkpoint_interval: steps between numbered checkpoints
+    :param eval_interval: steps between validations
+    :param eval_seeds: validation batches
+    """
+
+    n_envs: int = 8
+    total_timesteps: int = 300_000
+    torch_threads: int = 1
+    vec_normalize: bool = True
+    checkpoint_interval: int = 50_000
+    eval_interval: int = 25_000
+    eval_seeds: tuple[int, ...] = (0, 1)
+
+    def __post_init__(self) -> None:
+        check_int("n_envs", self.n_envs, 1, 65_536)
+        check_int("total_timesteps", self.total_timesteps, 1, 10**10)
+        check_int("torch_threads", self.torch_threads, 1, 256)
+        if not isinstance(self.vec_normalize, bool):
+            raise ValueError(f"vec_normalize={self.vec_normalize!r} must be true or false")
+        check_int("checkpoint_interval", self.checkpoint_interval, 1, 10**10)
+        check_int("eval_interval", self.eval_interval, 1, 10**10)
+        if not self.eval_seeds:
+            raise ValueError("eval_seeds=() must name at least one validation batch")
+        for i, s in enumerate(self.eval_seeds):
+            check_int(f"eval_seeds[{i}]", s, 0, 2**31 - 1)
+
+
+SB3_DEFAULTS: dict[str, Any] = to_dict(SB3Settings())
+
+
+@dataclass(frozen=True)
 class SweepConfig:
-    """A validated sweep YAML (keys: :data:`SWEEP_KEYS`; see configs/train/rllib_sweep.yaml)."""
+    """A sweep YAML (``configs/train/rllib_sweep.yaml``; keys are these field names).
 
-    def __init__(self, data: Mapping[str, Any], source: str, root: Path) -> None:
-        if not isinstance(data, Mapping):
-            raise ValueError(f"{source}: top level must be a mapping")
-        unknown = sorted(set(data) - set(SWEEP_KEYS))
-        if unknown:
-            raise ValueError(f"{source}: unknown key(s) {unknown}; valid: {sorted(SWEEP_KEYS)}")
-        if "base" not in data:
-            raise ValueError(f"{source}: 'base' (the RLlib training config to start from) missing")
-        base_path = Path(data["base"])
-        for cand in (base_path, root / base_path, REPO_ROOT / base_path):
-            if cand.is_file():
-                base_path = cand
-                break
-        else:
-            raise ValueError(f"{source}: base={data['base']!r}: no such file")
-        with open(base_path, encoding="utf-8") as f:
-            self.base: dict[str, Any] = yaml.safe_load(f) or {}
-        self.base_path = base_path
-        self.overrides = dict(data.get("overrides") or {})
-        self.search_space = dict(data.get("search_space") or {})
-        self.num_samples = int(data.get("num_samples", 8))
-        self.max_concurrent_trials = int(data.get("max_concurrent_trials", 0))
-        self.metric = str(data.get("metric", "score"))
-        self.mode = str(data.get("mode", "max"))
-        self.rank_last_n = int(data.get("rank_last_n", 5))
-        self.scheduler = str(data.get("scheduler", "fifo"))
-        self.grace_period = int(data.get("grace_period", 5))
-        self.output_dir = str(data.get("output_dir", "runs/sweeps"))
-        self.name = data.get("name")
-        self.sb3 = {**SB3_DEFAULTS, **dict(data.get("sb3") or {})}
-        where = source
-        if self.mode not in ("max", "min"):
-            raise ValueError(f"{where}: mode={self.mode!r}; valid: ['max', 'min']")
-        if self.scheduler not in ("fifo", "asha"):
-            raise ValueError(f"{where}: scheduler={self.scheduler!r}; valid: ['fifo', 'asha']")
-        if self.num_samples < 1 or self.rank_last_n < 1 or self.grace_period < 1:
-            raise ValueError(f"{where}: num_samples, rank_last_n, grace_period must be >= 1")
-        bad = sorted(set(self.sb3) - set(SB3_DEFAULTS))
-        if bad:
-            raise ValueError(f"{where}: sb3: unknown key(s) {bad}; valid: {sorted(SB3_DEFAULTS)}")
+    Built strictly by :func:`load_sweep_config` / :func:`sweep_config_from_dict` (through
+    :func:`fourws_gym.config.from_dict`: unknown keys, wrong types, out-of-range values are
+    errors). Validation reads the base training config and builds the training config of the
+    search space's low and high corners (:func:`agents.train_rllib.config_from_dict`, and
+    the SB3 config of each), so a bad sweep fails before Ray starts.
+
+    :param base: the RLlib training config every trial starts from (a path: as given, else
+        relative to the repository root; :func:`load_sweep_config` also tries the sweep
+        file's directory)
+    :param search_space: dotted path into the training config (``algo_kwargs.lr``,
+        ``env_kwargs.reward_weights.tracking``, ``model.fcnet_hiddens``, ``seed``) ->
+        ``{sampler: [args]}`` (samplers: :data:`SAMPLERS`) or a fixed value
+    :param overrides: training-config values set for every trial (nested mappings merge)
+    :param num_samples: trials (grid samplers: repetitions of the grid)
+    :param max_concurrent_trials: trials at once (0: as many as the cluster's CPUs allow)
+    :param metric: the reported metric trials are ranked by (``score`` = 1 - time_outside -
+        tracking_error - spin_rate)
+    :param mode: ``max`` or ``min`` of ``metric``
+    :param rank_last_n: rank by the mean of each trial's last this many iterations
+    :param scheduler: ``fifo`` or ``asha`` (early-stops weak trials)
+    :param grace_period: ASHA: iterations before a trial may be stopped
+    :param output_dir: parent of the sweep directory
+    :param name: sweep directory name (None: env, algorithm and time)
+    :param sb3: SB3 run settings of ``best_config.yaml``
+    """
+
+    base: str
+    search_space: dict[str, Any]
+    overrides: dict[str, Any] = field(default_factory=dict)
+    num_samples: int = 8
+    max_concurrent_trials: int = 0
+    metric: str = "score"
+    mode: Literal["max", "min"] = "max"
+    rank_last_n: int = 5
+    scheduler: Literal["fifo", "asha"] = "fifo"
+    grace_period: int = 5
+    output_dir: str = "runs/sweeps"
+    name: str | None = None
+    sb3: SB3Settings = field(default_factory=SB3Settings)
+    base_path: Path = field(init=False, repr=False, compare=False)
+    """the resolved ``base`` file"""
+    base_config: dict[str, Any] = field(init=False, repr=False, compare=False)
+    """the base training config as read from ``base_path``"""
+
+    def __post_init__(self) -> None:
+        check_int("num_samples", self.num_samples, 1, 1_000_000)
+        check_int("max_concurrent_trials", self.max_concurrent_trials, 0, 1_000_000)
+        check_choice("metric", self.metric, TRIAL_METRICS)
+        check_choice("mode", self.mode, ("max", "min"))
+        check_int("rank_last_n", self.rank_last_n, 1, 1_000_000)
+        check_choice("scheduler", self.scheduler, ("fifo", "asha"))
+        check_int("grace_period", self.grace_period, 1, 1_000_000)
+        if self.name is not None and (not self.name or "/" in self.name or self.name in (".", "..")):
+            raise ValueError(f"name={self.name!r} must be a directory name (no '/')")
+        for key in self.overrides:
+            if not isinstance(key, str):
+                raise ValueError(f"overrides: keys must be strings, got {key!r}")
+        object.__setattr__(self, "overrides", copy.deepcopy(self.overrides))
+        object.__setattr__(self, "search_space", copy.deepcopy(self.search_space))
         if not self.search_space:
-            raise ValueError(f"{where}: search_space is empty")
+            raise ValueError("search_space is empty")
         for key, spec in self.search_space.items():
-            if key.split(".")[0] not in SEARCH_ROOTS:
-                raise ValueError(
-                    f"{where}: search_space.{key}: must start with one of {list(SEARCH_ROOTS)}"
-                )
-            _check_spec(f"{where}: search_space.{key}", spec)
-        # every corner of the space must give a valid training config (before Ray starts)
+            if not isinstance(key, str) or key.split(".")[0] not in SEARCH_ROOTS:
+                raise ValueError(f"search_space.{key}: must start with one of {list(SEARCH_ROOTS)}")
+            _check_spec(f"search_space.{key}", spec)
+        path = _resolve_base(self.base, ())
+        base = read_yaml(path)
+        if not isinstance(base, Mapping):
+            raise ValueError(f"base={self.base!r}: {path} is not a mapping of training-config keys")
+        object.__setattr__(self, "base_path", path)
+        object.__setattr__(self, "base_config", dict(base))
+        # every corner of the space must give a valid training config and SB3 config
         for pick in ("low", "high"):
             params = {k: _corner(v, pick) for k, v in self.search_space.items()}
-            self.trial_config(params, f"{where} ({pick} corner of search_space)")
+            where = f"{pick} corner of search_space"
+            cfg = self.trial_config(params, where)
+            _check_sb3_config(to_sb3_config(cfg, self.sb3)[0], f"{where}: best_config.yaml")
 
     def trial_dict(self, params: Mapping[str, Any]) -> dict[str, Any]:
-        d = _deep_merge(copy.deepcopy(self.base), self.overrides)
+        """The training-config mapping of one trial: base, overrides, then ``params``
+        (dotted path -> value)."""
+        d = merge(copy.deepcopy(self.base_config), self.overrides)
         for key, value in params.items():
-            _set_path(d, key, value)
+            d = _with_path(d, key, value)
         return d
 
     def trial_config(self, params: Mapping[str, Any], where: str = "<trial>") -> RLlibTrainConfig:
+        """The validated training config of one trial."""
         return config_from_dict(self.trial_dict(params), where)
+
+
+def _resolve_base(base: str, roots: Sequence[Path]) -> Path:
+    p = Path(base)
+    for cand in (p, *(r / p for r in roots), REPO_ROOT / p):
+        if cand.is_file():
+            return cand
+    raise ValueError(f"base={base!r}: no such file")
+
+
+def _with_path(d: Mapping[str, Any], dotted: str, value: Any) -> dict[str, Any]:
+    """A copy of ``d`` with ``value`` at the dotted path ``a.b.c`` (replacing what is there;
+    missing mappings on the way are created). ``d`` itself is not changed."""
+    keys = dotted.split(".")
+
+    def put(node: Mapping[str, Any] | None, i: int) -> dict[str, Any]:
+        out = dict(node or {})
+        k = keys[i]
+        if i == len(keys) - 1:
+            out[k] = copy.deepcopy(value)
+            return out
+        child = out.get(k)
+        if child is not None and not isinstance(child, Mapping):
+            raise ValueError(f"search_space.{dotted}: {'.'.join(keys[: i + 1])}={child!r} is not a "
+                             f"mapping in the base config")
+        out[k] = put(child, i + 1)
+        return out
+
+    return put(d, 0)
+
+
+def _check_sb3_config(data: Mapping[str, Any], where: str) -> None:
+    """The strict checks of ``agents.train.TrainConfig`` (keys, types, ranges; no SB3 import:
+    the algo_kwargs names and the env stack are checked when ``agents.train`` loads it)."""
+    from agents.train import TrainConfig  # here, not at the top: trials pickle this module
+
+    from_dict(TrainConfig, data, where)
 
 
 def _check_spec(where: str, spec: Any) -> None:
@@ -161,8 +272,10 @@ def _check_spec(where: str, spec: Any) -> None:
     if kind == "quniform" and len(args) != 3:
         raise ValueError(f"{where}: quniform takes [low, high, q]")
     if kind in ("uniform", "loguniform", "quniform", "randint"):
-        if not all(isinstance(a, int | float) and not isinstance(a, bool) for a in args):
-            raise ValueError(f"{where}: {kind} arguments must be numbers (1.0e-4, not 1e-4)")
+        if not all(is_real(a) for a in args):
+            raise ValueError(f"{where}: {kind} arguments must be numbers, got {args!r}")
+        if kind == "randint" and not all(float(a).is_integer() for a in args):
+            raise ValueError(f"{where}: randint arguments must be integers, got {args!r}")
         if not args[0] < args[1]:
             raise ValueError(f"{where}: {kind} needs low < high")
         if kind == "loguniform" and args[0] <= 0:
@@ -200,33 +313,33 @@ def sample_spec(spec: Any) -> Any:
     return tune.grid_search(args)
 
 
-def _deep_merge(a: dict[str, Any], b: Mapping[str, Any]) -> dict[str, Any]:
-    for k, v in b.items():
-        if isinstance(v, Mapping) and isinstance(a.get(k), dict):
-            _deep_merge(a[k], v)
-        else:
-            a[k] = copy.deepcopy(v)
-    return a
+def sweep_config_from_dict(data: Mapping[str, Any], source: str = "<dict>",
+                           root: str | Path | None = None) -> SweepConfig:
+    """Validate and build a sweep config; every problem raises ``ValueError`` naming the key.
+
+    :param data: the sweep's keys (:class:`SweepConfig`'s fields)
+    :param source: origin for error messages (the file name)
+    :param root: directory a relative ``base`` is also looked up in (the sweep file's)
+    """
+    if isinstance(data, Mapping) and isinstance(data.get("base"), str) and root is not None:
+        try:
+            data = {**data, "base": str(_resolve_base(data["base"], (Path(root),)))}
+        except ValueError as e:
+            raise ValueError(f"{source}: {e}") from None
+    return from_dict(SweepConfig, data, source)
 
 
-def _set_path(d: dict[str, Any], dotted: str, value: Any) -> None:
-    keys = dotted.split(".")
-    node = d
-    for k in keys[:-1]:
-        nxt = node.get(k)
-        if nxt is None:
-            nxt = node[k] = {}
-        if not isinstance(nxt, dict):
-            raise ValueError(f"search_space.{dotted}: {k} is not a mapping in the base config")
-        node = nxt
-    node[keys[-1]] = value
-
-
-def load_sweep_config(path: str | Path) -> SweepConfig:
+def load_sweep_config(path: str | Path, overrides: Mapping[str, Any] | None = None) -> SweepConfig:
+    """Read (:func:`fourws_gym.config.read_yaml`: ``1e5`` is a number) and validate a sweep
+    YAML; ``overrides`` (nested mappings merge) replace the file's values."""
     path = Path(path)
-    with open(path, encoding="utf-8") as f:
-        data = yaml.safe_load(f) or {}
-    return SweepConfig(data, str(path), path.resolve().parent)
+    data = read_yaml(path)
+    if data is None:
+        data = {}
+    if not isinstance(data, Mapping):
+        raise ValueError(f"{path}: expected a mapping at the top level, got {data!r}")
+    data = merge(data, overrides or {})
+    return sweep_config_from_dict(data, str(path), path.resolve().parent)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -239,7 +352,7 @@ def _per_env_fragment(cfg: RLlibTrainConfig) -> int:
     return max(1, batch // (max(1, cfg.num_env_runners) * cfg.num_envs_per_env_runner))
 
 
-def to_sb3_config(cfg: RLlibTrainConfig, sb3: Mapping[str, Any] | None = None
+def to_sb3_config(cfg: RLlibTrainConfig, sb3: SB3Settings | Mapping[str, Any] | None = None
                   ) -> tuple[dict[str, Any], list[str]]:
     """The SB3 training config (``agents.train`` format) of an RLlib one, and notes on what
     did not map one to one.
@@ -252,7 +365,7 @@ def to_sb3_config(cfg: RLlibTrainConfig, sb3: Mapping[str, Any] | None = None
     num_steps_sampled_before_learning_starts -> learning_starts, initial_alpha -> ent_coef
     ("auto_<alpha>"). model.fcnet_hiddens -> policy_kwargs.net_arch.
     """
-    s = {**SB3_DEFAULTS, **dict(sb3 or {})}
+    s = to_dict(build(SB3Settings, sb3, "sb3"))
     a = cfg.algo_kwargs
     notes: list[str] = []
     kw: dict[str, Any] = {}
@@ -393,7 +506,7 @@ def run_sweep(sweep: SweepConfig, name: str | None = None, log: Any = print) -> 
     resources = cls.default_resource_request(build_algo_config(sweep.trial_config({})))
     space = {k: sample_spec(v) for k, v in sweep.search_space.items()}
     name = name or sweep.name or (
-        f"{sweep.base.get('env_id', 'FourWS-v0')}__rllib-{sweep.base.get('algo', 'ppo')}"
+        f"{sweep.base_config.get('env_id', 'FourWS-v0')}__rllib-{sweep.base_config.get('algo', 'ppo')}"
         f"-sweep__{_dt.datetime.now().strftime('%Y%m%d-%H%M%S')}"
     )
     out_dir = Path(sweep.output_dir).resolve() / name
@@ -504,18 +617,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--output-dir", default=None, help="override output_dir")
     p.add_argument("--name", default=None, help="sweep directory name")
     args = p.parse_args(argv)
+    over: dict[str, Any] = {}
+    if args.num_samples is not None:
+        over["num_samples"] = args.num_samples
+    if args.output_dir is not None:
+        over["output_dir"] = args.output_dir
+    if args.stop_iters is not None:
+        over["overrides"] = {"stop_iters": args.stop_iters, "total_timesteps": 0}
     try:
-        with open(args.config, encoding="utf-8") as f:
-            data = yaml.safe_load(f) or {}
-        if args.num_samples is not None:
-            data["num_samples"] = args.num_samples
-        if args.output_dir is not None:
-            data["output_dir"] = args.output_dir
-        if args.stop_iters is not None:
-            data["overrides"] = {**(data.get("overrides") or {}),
-                                 "stop_iters": args.stop_iters, "total_timesteps": 0}
-        sweep = SweepConfig(data, args.config, Path(args.config).resolve().parent)
-    except (ValueError, OSError) as e:
+        sweep = load_sweep_config(args.config, over)
+    except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     import ray

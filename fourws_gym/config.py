@@ -157,7 +157,17 @@ def _convert(value: Any, tp: Any, where: str, require_all: bool) -> Any:
     if origin is dict or tp is dict:
         if not isinstance(value, Mapping):
             raise ValueError(f"{where}={value!r} must be a mapping")
+        args = get_args(tp)
+        if len(args) == 2 and args[1] is not Any:
+            return {k: _convert(v, args[1], f"{where}.{k}", require_all) for k, v in value.items()}
         return dict(value)
+    if origin is list or tp is list:
+        if not isinstance(value, list | tuple):
+            raise ValueError(f"{where}={value!r} must be a list")
+        args = get_args(tp)
+        if args:
+            return [_convert(v, args[0], f"{where}[{i}]", require_all) for i, v in enumerate(value)]
+        return list(value)
     if origin is tuple:
         args = get_args(tp)
         if not isinstance(value, list | tuple):
@@ -171,7 +181,7 @@ def _convert(value: Any, tp: Any, where: str, require_all: bool) -> Any:
         return check_real(where, value)
     if tp is int:
         if is_real(value) and not isinstance(value, numbers.Integral):
-            f = float(value)  # type: ignore[arg-type]
+            f = float(value)
             if math.isfinite(f) and f == int(f):
                 return int(f)
         if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Integral):

@@ -69,7 +69,7 @@ def rollout(
     mode = env.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP)
     if mode != AutoresetMode.NEXT_STEP:
         raise ValueError(f"rollout needs a NEXT_STEP autoreset env (the ended step's info is recorded), got {mode!r}")
-    obs, info = env.reset(seed=seed)
+    obs, info = env.reset(seed=seed)  # type: ignore[arg-type]
     n = env.num_envs
     rows: dict[str, list[np.ndarray]] = {k: [np.asarray(info[k], dtype=float).copy()] for k in RECORD_KEYS}
     rewards = [np.zeros(n)]

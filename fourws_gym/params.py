@@ -94,7 +94,7 @@ class ActuatorParams:
     """Steering and yaw-moment actuators: angle/moment limit, rate limit, first-order lag.
 
     Each actuator follows u' = clip((u_cmd - u) / tau, -rate, rate), u in [-max, max]
-    (integrated exactly for the lag, per substep, see :mod:`fourws_gym.physics.actuators`).
+    (integrated exactly for the lag, per substep, see :func:`fourws_gym.physics.vehicle.actuator_update`).
 
     :param rear_steer_max: rear road-wheel angle limit [rad]
     :param rear_steer_rate_max: rear steer rate limit [rad/s]

@@ -31,6 +31,7 @@ __all__ = [
     "INFO_BOOL",
     "INFO_NAMES",
     "MU_OBSERVATION_MODES",
+    "TRACK_OBS",
     "OBS_LIMIT",
     "ObservationSpec",
     "action_limits",
@@ -116,7 +117,7 @@ _FOURWS_ROWS: tuple[tuple[str, float | None, str, float, str], ...] = (
     ("ax_measured", ACCEL_SCALE, "m/s^2", 1, "measured longitudinal acceleration, / 10 m/s^2"),
 )
 
-FOURWS_OBS = ObservationSpec(*(tuple(col) for col in zip(*_FOURWS_ROWS)))  # type: ignore[arg-type]
+FOURWS_OBS = ObservationSpec(*(tuple(col) for col in zip(*_FOURWS_ROWS)))
 """FourWS-v0's observation (16 components)."""
 
 # the columns of FourWS-v0's info row (vector env: one array per name); FourWSTrack-v0
@@ -186,5 +187,5 @@ _TRACK_ROWS: tuple[tuple[str, float | None, str, float, str], ...] = (
     ("route_curvature", 0.05, "1/m", -1, "route curvature at the car (left positive), / 0.05 1/m"),
 )
 
-TRACK_OBS = ObservationSpec(*(tuple(col) for col in zip(*_TRACK_ROWS)))  # type: ignore[arg-type]
+TRACK_OBS = ObservationSpec(*(tuple(col) for col in zip(*_TRACK_ROWS)))
 """FourWSTrack-v0's observation without the curvature preview (19 components)."""

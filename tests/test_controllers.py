@@ -58,7 +58,12 @@ def test_actions_finite_and_in_range_on_random_observations(cls: type, actuators
     obs[:, 14] = rng.uniform(0.0, 1.2, 5000)  # friction, including 0
     act, _ = ctrl.predict(obs)
     assert act.shape == (5000, len(gym.make("FourWS-v0", actuators=actuators, vehicle=vehicle).action_space.low))
-    assert np.all(np.isfinite(act)) and np.all(np.abs(act) <= 1.0)
+    # finite (the encoder clips to [-1, 1], so a range check would be vacuous); and the
+    # controllers that act use their actuators on these observations
+    assert np.all(np.isfinite(act))
+    if cls is not PassiveFWS:
+        rear = list(ctrl.action_index).index(1)  # the rear-steer column
+        assert np.std(act[:, rear]) > 0.05
 
 
 @pytest.mark.parametrize("cls", CONTROLLERS)
@@ -71,7 +76,7 @@ def test_edges_of_the_training_distribution(cls: type) -> None:
     obs, _ = env.reset(seed=0)
     while True:
         a, _ = ctrl.predict(obs)
-        assert np.all(np.isfinite(a)) and np.all(np.abs(a) <= 1.0)
+        assert np.all(np.isfinite(a))
         obs, _, te, tr, _ = env.step(a)
         if te or tr:
             break

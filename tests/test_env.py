@@ -18,11 +18,10 @@ from gymnasium.vector import AutoresetMode
 
 import fourws_gym
 from fourws_gym.envs import FourWSEnv, FourWSVectorEnv
-from fourws_gym.mirror import OBS_MIRROR
+from fourws_gym.mirror import OBS_MIRROR, MirrorSymmetricPolicy, mirror_action, mirror_observation
 from fourws_gym.spec import FOURWS_OBS, INFO_NAMES
 
 NOBS = len(FOURWS_OBS)
-from fourws_gym.mirror import MirrorSymmetricPolicy, mirror_action, mirror_observation
 
 DESIGN_INFO_KEYS = (
     "beta", "yaw_rate", "vx", "beta_hat", "yaw_rate_hat", "vx_hat", "delta_f", "delta_r",

@@ -48,6 +48,7 @@ LOWER = [
     PKG / "instrumented.py", PKG / "spec.py", PKG / "params.py", PKG / "config.py",
     PKG / "maneuvers.py", PKG / "scenarios.py", PKG / "curriculum.py", PKG / "simulate.py",
     *sorted((PKG / "task").glob("*.py")),
+    PKG / "envs" / "track" / "kernel.py", PKG / "envs" / "track" / "route.py",
 ]
 ABOVE_TASK = ("fourws_gym.envs", "fourws_gym.controllers", "fourws_gym.wrappers", "fourws_gym.evaluation",
               "fourws_gym.rendering", "fourws_gym.mirror")
@@ -60,10 +61,11 @@ def test_physics_imports_nothing_above_it(path: Path) -> None:
     assert not above, f"{path.name} imports {sorted(above)}"
 
 
-@pytest.mark.parametrize("path", LOWER, ids=lambda p: p.name)
+@pytest.mark.parametrize("path", LOWER, ids=lambda p: "/".join(p.parts[-2:]))
 def test_vehicle_and_task_layers_import_no_gui_and_nothing_above(path: Path) -> None:
     assert not top_modules(path) & GUI
-    above = {m for m in project_modules(path) if m.startswith(ABOVE_TASK)}
+    own = "fourws_gym.envs.track." if "track" in path.parts else "-"  # the track kernel's own route
+    above = {m for m in project_modules(path) if m.startswith(ABOVE_TASK) and not m.startswith(own)}
     assert not above, f"{path.name} imports {sorted(above)}"
 
 
@@ -73,7 +75,8 @@ def test_instrumented_vehicle_imports_only_physics_and_spec() -> None:
 
 
 INTERNALS = ("fourws_gym.task.kernel", "fourws_gym.instrumented", "fourws_gym.physics.layout",
-             "fourws_gym.envs.vector_env", "fourws_gym.envs.fourws_env", "fourws_gym.envs.track")
+             "fourws_gym.envs.vector_env", "fourws_gym.envs.fourws_env", "fourws_gym.envs.track.kernel",
+             "fourws_gym.envs.track.route", "fourws_gym.envs.track.vehicle")
 
 
 @pytest.mark.parametrize(

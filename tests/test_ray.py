@@ -37,7 +37,8 @@ from gymnasium.utils.env_checker import check_env  # noqa: E402
 
 import fourws_gym  # noqa: E402, F401
 from agents import rllib_policy, train_rllib, tune_sweep  # noqa: E402
-from fourws_gym.envs.fourws_env import FourWSEnv  # noqa: E402
+from fourws_gym.config import read_yaml  # noqa: E402
+from fourws_gym.envs import FourWSEnv  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 PPO_YAML = ROOT / "configs" / "train" / "rllib_ppo.yaml"
@@ -56,7 +57,7 @@ TINY_PPO_ALGO = {"train_batch_size_per_learner": 512, "minibatch_size": 256, "nu
 
 
 def _yaml(path: Path) -> dict:
-    return yaml.safe_load(path.read_text())
+    return read_yaml(path)
 
 
 def _tiny_ppo(**over: object) -> train_rllib.RLlibTrainConfig:
@@ -119,6 +120,17 @@ def test_shipped_configs_validate() -> None:
         ({"model": {"use_lstm": True}}, "model: unknown key"),
         ({"rollout_fragment_length": "long"}, "rollout_fragment_length"),
         ({"total_timesteps": "1e5"}, "total_timesteps"),
+        # through fourws_gym.config: nested unknown keys, bools are not ints, ranges
+        ({"env_kwargs": {"reward_weights": {"trackin": 0.5}}}, "trackin"),
+        ({"env_kwargs": {"curriculum": {"speed_kph": [30.0, 90.0]}}}, "speed_kph"),
+        ({"num_env_runners": True}, r"num_env_runners=True must be an integer"),
+        ({"num_envs_per_env_runner": 0}, r"num_envs_per_env_runner=0 is out of range"),
+        ({"obs_normalization": 1}, r"obs_normalization=1 must be true or false"),
+        ({"num_cpus_per_env_runner": "one"}, r"num_cpus_per_env_runner='one' must be a number"),
+        ({"model": {"fcnet_hiddens": [64, True]}}, r"fcnet_hiddens\[1\]=True"),
+        ({"algo_kwargs": {"lr": "3e-4"}}, r"algo_kwargs.lr='3e-4' is a string"),
+        ({"env_kwargs": {"num_envs": 4}}, "set by the trainer"),
+        ({"total_timesteps": 0, "stop_iters": 0}, "no end"),
     ],
 )
 def test_config_errors_before_ray_starts(patch: dict, message: str) -> None:
@@ -127,6 +139,111 @@ def test_config_errors_before_ray_starts(patch: dict, message: str) -> None:
     with pytest.raises(ValueError, match=message):
         train_rllib.config_from_dict(d, "<test>")
     assert not ray.is_initialized()
+
+
+def test_config_is_frozen_and_round_trips() -> None:
+    import dataclasses
+
+    cfg = train_rllib.load_config(PPO_YAML)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.seed = 1  # type: ignore[misc]
+    again = train_rllib.config_from_dict(yaml.safe_load(yaml.safe_dump(cfg.as_dict())), "<dump>")
+    assert again == cfg
+    # defaults honoured: a config of one key is complete
+    small = train_rllib.config_from_dict({"stop_iters": 1}, "<small>")
+    assert small.algo == "ppo" and small.num_envs_per_env_runner == 256
+    # a changed copy is checked again
+    with pytest.raises(ValueError, match="num_env_runners"):
+        dataclasses.replace(cfg, num_env_runners=-1)
+    # a caller's dicts are copied, numpy scalars (Tune samples) become Python numbers
+    kw = {"reward_weights": {"tracking": np.float64(0.4)}}
+    c = train_rllib.config_from_dict({"stop_iters": 1, "env_kwargs": kw}, "<np>")
+    kw["reward_weights"]["tracking"] = 9.0
+    assert type(c.env_kwargs["reward_weights"]["tracking"]) is float
+    assert c.env_kwargs["reward_weights"]["tracking"] == 0.4
+
+
+def test_yaml_numbers_without_a_dot_are_numbers(tmp_path: Path) -> None:
+    text = PPO_YAML.read_text().replace("total_timesteps: 5000000", "total_timesteps: 1e5")
+    text = text.replace("lr: 3.0e-4", "lr: 3e-4")
+    assert "total_timesteps: 1e5" in text and "lr: 3e-4" in text
+    path = tmp_path / "ppo.yaml"
+    path.write_text(text)
+    cfg = train_rllib.load_config(path)
+    assert cfg.total_timesteps == 100_000 and isinstance(cfg.total_timesteps, int)
+    assert cfg.algo_kwargs["lr"] == pytest.approx(3.0e-4) and isinstance(cfg.algo_kwargs["lr"], float)
+    # the CLI reads the file the same way, with its overrides on top
+    args = train_rllib.parse_args(["--config", str(path), "--stop-iters", "2"])
+    over = train_rllib.config_with_overrides(args)
+    assert over.stop_iters == 2 and over.total_timesteps == 0 and over.algo_kwargs["lr"] == cfg.algo_kwargs["lr"]
+    # and the sweep loader: samplers' arguments written 1e-4
+    sweep = tmp_path / "sweep.yaml"
+    sweep.write_text(SWEEP_YAML.read_text().replace("[1.0e-4, 1.0e-3]", "[1e-4, 1e-3]"))
+    assert "[1e-4, 1e-3]" in sweep.read_text()
+    s = tune_sweep.load_sweep_config(sweep)
+    assert s.search_space["algo_kwargs.lr"] == {"loguniform": [1.0e-4, 1.0e-3]}
+
+
+def _sweep_data(**over: object) -> dict:
+    data = read_yaml(SWEEP_YAML)
+    data.update(over)
+    return data
+
+
+@pytest.mark.parametrize(
+    ("patch", "message"),
+    [
+        ({"num_sample": 4}, r"unknown key\(s\) \['num_sample'\]"),
+        ({"sb3": {"n_env": 4}}, r"sb3: unknown key\(s\) \['n_env'\]"),
+        ({"sb3": {"n_envs": True}}, r"sb3.n_envs=True must be an integer"),
+        ({"sb3": {"vec_normalize": "yes"}}, r"vec_normalize='yes' must be true or false"),
+        ({"num_samples": True}, r"num_samples=True must be an integer"),
+        ({"num_samples": 0}, r"num_samples=0 is out of range"),
+        ({"mode": "maximum"}, r"mode='maximum'"),
+        ({"scheduler": "pbt"}, r"scheduler='pbt'"),
+        ({"metric": "scor"}, r"metric='scor' is not valid"),
+        ({"base": "configs/train/nope.yaml"}, r"base='configs/train/nope.yaml': no such file"),
+        ({"search_space": {}}, "search_space is empty"),
+        ({"search_space": {"lr": {"uniform": [0.1, 0.2]}}}, "must start with one of"),
+        ({"search_space": {"algo_kwargs.lr": {"uniform": [1.0, 0.1]}}}, "low < high"),
+        ({"search_space": {"algo_kwargs.lr": {"normal": [1.0, 0.1]}}}, "sampler in"),
+        ({"search_space": {"algo_kwargs.learning_rate": {"uniform": [0.1, 0.2]}}},
+         "algo_kwargs: unknown key"),
+        ({"search_space": {"env_kwargs.reward_weights.trackin": {"uniform": [0.1, 0.2]}}},
+         "trackin"),
+        ({"overrides": {"num_env_runners": True}}, r"num_env_runners=True must be an integer"),
+        ({"overrides": {"seed": 2**31}}, r"seed=2147483648 is out of range"),
+    ],
+)
+def test_sweep_config_errors_before_ray_starts(patch: dict, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        tune_sweep.sweep_config_from_dict(_sweep_data(**patch), "<sweep>", ROOT)
+    assert not ray.is_initialized()
+
+
+def test_sweep_config_defaults_and_trial_dicts() -> None:
+    data = _sweep_data()
+    for key in ("num_samples", "mode", "rank_last_n", "grace_period", "sb3", "output_dir",
+                "max_concurrent_trials", "metric", "scheduler"):
+        del data[key]
+    sweep = tune_sweep.sweep_config_from_dict(data, "<sweep>", ROOT)
+    assert (sweep.num_samples, sweep.mode, sweep.scheduler, sweep.metric) == (8, "max", "fifo", "score")
+    assert sweep.sb3 == tune_sweep.SB3Settings() and sweep.base_path.samefile(PPO_YAML)
+    d = sweep.trial_dict({"env_kwargs.reward_weights.tracking": 0.9, "algo_kwargs.lr": 1.0e-3})
+    # base + overrides (nested mappings merged) + the sample at its path; the base is untouched
+    assert d["env_kwargs"]["reward_weights"]["tracking"] == 0.9
+    assert d["env_kwargs"]["reward_weights"]["inside"] == 0.2
+    assert d["algo_kwargs"]["minibatch_size"] == 2048 and d["algo_kwargs"]["lr"] == 1.0e-3
+    assert d["algo_kwargs"]["num_epochs"] == 10 and d["stop_iters"] == 30
+    assert sweep.base_config["env_kwargs"]["reward_weights"]["tracking"] == 0.5
+    assert sweep.base_config["algo_kwargs"]["minibatch_size"] == 4096
+    # the SB3 config of a trial is what agents.train's TrainConfig takes
+    from agents.train import TrainConfig
+    from fourws_gym.config import from_dict
+
+    sb3, _ = tune_sweep.to_sb3_config(sweep.trial_config({}), sweep.sb3)
+    assert list(sb3) == list(tune_sweep.SB3_KEYS)
+    from_dict(TrainConfig, sb3, "<sb3>")
 
 
 def test_cli_rejects_bad_config_before_ray(tmp_path: Path) -> None:
@@ -151,6 +268,9 @@ def test_seeds_are_disjoint_between_runners_and_reproducible() -> None:
         env.step(np.zeros((4, 2), np.float32))
     stats = env.stats.pop()
     assert stats["steps"] == 20 and 0.0 <= stats["outside_steps"] <= 20
+    # 20 car-steps of the random curriculum's 6 s episodes at dt = 0.01 s
+    assert stats["episode_lengths"] == pytest.approx(20 / 600)
+    assert 0.0 <= stats["tracking_sum"] <= 20 and 0.0 <= stats["sideslip_sum"] <= 20
 
 
 # ------------------------------------------------------------------------------------------
@@ -281,7 +401,7 @@ def test_tune_sweep_two_trials_writes_sb3_best_config(local_ray, tmp_path: Path)
         "output_dir": str(tmp_path),
         "name": "sweep",
     }
-    sweep = tune_sweep.SweepConfig(data, "<test sweep>", ROOT)
+    sweep = tune_sweep.sweep_config_from_dict(data, "<test sweep>", ROOT)
     res = tune_sweep.run_sweep(sweep, log=lambda *_: None)
     out = tmp_path / "sweep"
     rows = list(csv.DictReader((out / "results.csv").open()))
@@ -305,12 +425,12 @@ def test_tune_sweep_two_trials_writes_sb3_best_config(local_ray, tmp_path: Path)
     assert best["algo_kwargs"]["clip_range"] == pytest.approx(params["algo_kwargs.clip_param"])
     assert best["env_kwargs"]["reward_weights"]["tracking"] == pytest.approx(
         params["env_kwargs.reward_weights.tracking"])
-    try:  # the SB3 pipeline's own strict loader, where this checkout has it
-        from agents.train import load_config as sb3_load_config
-    except ImportError:
-        pass
-    else:
-        sb3_load_config(out / "best_config.yaml")
+    # the SB3 pipeline's own strict loader (keys, types, SB3 argument names, the env stack)
+    from agents.train import load_config as sb3_load_config
+
+    sb3_cfg = sb3_load_config(out / "best_config.yaml")
+    assert sb3_cfg.algo == "ppo" and sb3_cfg.n_envs == tune_sweep.SB3Settings().n_envs
+    assert sb3_cfg.algo_kwargs["learning_rate"] == pytest.approx(params["algo_kwargs.lr"])
     rl = train_rllib.load_config(out / "best_rllib_config.yaml")
     assert rl.algo_kwargs["lr"] == pytest.approx(params["algo_kwargs.lr"])
     assert rllib_policy.load_rllib_policy(out / "best_policy.pt").action_dim == 2

@@ -37,7 +37,7 @@ def _drive(env: gym.Env, steps: int, seed: int = 3) -> list[tuple[float, dict]]:
 def test_custom_reward_replaces_the_default_and_reports_its_terms() -> None:
     env = fw.FourWSEnv(scenario="seed000_wet", reward=InsideOnly())
     base = fw.FourWSEnv(scenario="seed000_wet")
-    for (r, info), (r0, info0) in zip(_drive(env, 200), _drive(base, 200)):
+    for (r, info), (_r0, info0) in zip(_drive(env, 200), _drive(base, 200)):
         assert set(info["reward_terms"]) == {"inside", "tracking"}
         err = (info["yaw_rate"] - info["yaw_rate_ref"]) / info["yaw_rate_max"]
         assert r == pytest.approx(1.0 - info["cost"] - min(err**2, 1.0), abs=1e-12)

@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import ast
 import copy
+import dataclasses
 import math
 import pickle
+import re
 import time
 import warnings
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -17,9 +21,16 @@ from highway_env.road.road import Road
 from highway_env.vehicle.kinematics import Vehicle
 
 import fourws_gym  # noqa: F401  (registers the envs)
+from fourws_gym import instrumented as V
+from fourws_gym.config import read_yaml
 from fourws_gym.controllers.track import TrackFollower, critical_speeds, rear_steer_law
-from fourws_gym.envs import track_env as T
-from fourws_gym.params import load_vehicle
+from fourws_gym.envs import track as T
+from fourws_gym.envs import track_env
+from fourws_gym.params import EKFParams, load_vehicle
+from fourws_gym.physics import layout as L
+from fourws_gym.physics.ekf import ekf_step_row
+from fourws_gym.spec import INFO_NAMES as FOURWS_INFO_NAMES
+from fourws_gym.spec import TRACK_OBS
 
 REQUIRED_INFO = {
     "beta", "yaw_rate", "vx", "beta_hat", "yaw_rate_hat", "vx_hat", "delta_f", "delta_r",
@@ -69,8 +80,10 @@ def test_make_spaces_and_info_keys() -> None:
     u = raw(env)
     assert env.observation_space.contains(obs)
     assert env.action_space.shape == (2,)
-    assert len(u.obs_names) == obs.shape[0] == T.NOBS_BASE + 4
+    assert len(u.obs_names) == obs.shape[0] == len(TRACK_OBS) + 4
+    assert u.obs_names[: len(TRACK_OBS)] == TRACK_OBS.names
     assert REQUIRED_INFO <= set(info)
+    assert set(FOURWS_INFO_NAMES) <= set(info)  # every FourWS-v0 column, then the track's
     assert isinstance(info["inside_envelope"], bool) and isinstance(info["off_road"], bool)
     assert set(info["reward_terms"]) == set(T.REWARD_NAMES)
     obs, reward, _, _, info = env.step(env.action_space.sample())
@@ -80,6 +93,18 @@ def test_make_spaces_and_info_keys() -> None:
     assert isinstance(u.road, Road) and u.vehicle in u.road.vehicles
     assert isinstance(u.vehicle, Vehicle) and isinstance(u.vehicle, T.FourWSVehicle)
     np.testing.assert_allclose(u.vehicle.position, [info["x"], info["y"]])
+    # the observation is the documented function of the info (spec.TRACK_OBS scales)
+    for name in ("beta_hat", "ay_measured", "ax_measured", "lateral_error", "route_curvature"):
+        j = TRACK_OBS.index(name)
+        src = {"beta_hat": "beta_observed"}.get(name, name)
+        assert obs[j] == pytest.approx(info[src] / TRACK_OBS.scales[j], abs=1e-6)
+    assert obs[TRACK_OBS.index("mu_observed")] == pytest.approx(info["mu_observed"], abs=1e-6)
+
+
+def test_shim_and_render_mode_are_kept() -> None:
+    assert track_env.FourWSTrackEnv is T.FourWSTrackEnv
+    for mode in (None, "rgb_array", "human"):
+        assert raw(make(render_mode=mode)).render_mode == mode
 
 
 @pytest.mark.parametrize(
@@ -168,11 +193,13 @@ def test_seeding_determinism() -> None:
 def test_sensor_noise_depends_on_seed_not_on_start() -> None:
     cfg = {"randomize_start": False}
     a, b = make(cfg), make(cfg)
-    oa0, _ = a.reset(seed=1)
-    ob0, _ = b.reset(seed=2)
-    np.testing.assert_array_equal(oa0, ob0)  # same start
+    _, ia = a.reset(seed=1)
+    _, ib = b.reset(seed=2)
+    for k in ("x", "y", "psi", "vx", "beta", "yaw_rate", "beta_hat", "vx_hat"):
+        assert ia[k] == ib[k], k  # same start
+    assert ia["ay_measured"] != ib["ay_measured"]  # different sensor noise
     oa, ob = a.step(np.zeros(2, np.float32))[0], b.step(np.zeros(2, np.float32))[0]
-    assert not np.array_equal(oa, ob)  # different sensor noise
+    assert not np.array_equal(oa, ob)
 
 
 # ---- configuration ----------------------------------------------------------------------------
@@ -211,14 +238,27 @@ def test_unknown_config_key_raises_listing_valid_keys() -> None:
         ({"laps": 1.5}, "laps=1.5 must be an integer"),
         ({"policy_frequency": 30}, "policy_frequency=30 must divide"),
         ({"simulation_frequency": 50}, "simulation_frequency=50 is out of range"),
-        ({"action": {"front_steer_max": 2.0}}, "action.front_steer_max=2.0"),
+        ({"action": {"front_steer_max": 2.0}}, "config.action: front_steer_max=2.0"),
         ({"observation": {"preview_distances": []}}, "preview_distances"),
-        ({"sensors": {"yaw_rate_noise_std": 9.0}}, "yaw_rate_noise_std"),
-        ({"randomize_start": 1}, "randomize_start=1 must be True or False"),
+        ({"sensors": {"yaw_rate_noise_std": 9.0}}, "config.sensors: yaw_rate_noise_std=9.0"),
+        ({"randomize_start": 1}, "randomize_start=1 must be true or false"),
+        # types
+        ({"mu": "0.8"}, "config.mu='0.8' must be a number"),
+        ({"action": {"longitudinal": "yes"}}, "config.action.longitudinal='yes' must be true"),
+        ({"observation": {"preview_distances": 5.0}}, "preview_distances=5.0 must be a list"),
+        ({"action": 3}, "config.action=3 must be a mapping"),
+        ({"screen_width": 640.5}, "screen_width=640.5 must be an integer"),
+        # unknown nested keys
+        ({"friction_estimator": {"lag": 0.1}}, "friction_estimator: unknown key(s) ['lag']"),
+        ({"observation": {"preview": [5.0]}}, "observation: unknown key(s) ['preview']"),
+        ({"ekf": {"Q": [1.0, 1.0, 1.0]}}, "ekf: unknown key(s) ['Q']"),
+        # values of the nested groups
+        ({"friction_estimator": {"mode": "guess"}}, "mode='guess' is not valid"),
+        ({"friction_estimator": {"bias": 0.9}}, "bias=0.9 is out of range"),
     ],
 )
 def test_bad_config_values_raise(config: dict, fragment: str) -> None:
-    with pytest.raises(ValueError, match=fragment.replace("(", r"\(").replace(".", r"\.")):
+    with pytest.raises(ValueError, match=re.escape(fragment)):
         make(config)
 
 
@@ -247,15 +287,73 @@ def test_config_conventions_of_highway_env() -> None:
     assert u.metadata["render_fps"] == u.config["policy_frequency"]
 
 
-def test_every_config_key_is_documented() -> None:
+def _documented_config() -> dict[str, str]:
+    """The hand-written config table of the env docstring: key -> default cell."""
     doc = T.FourWSTrackEnv.__doc__ or ""
-    for key, value in T.FourWSTrackEnv.default_config().items():
-        if isinstance(value, dict):
-            for sub in value:
-                assert f"``{key}.{sub}``" in doc, f"{key}.{sub}"
+    section = doc.split("## Arguments")[1].split("## Version History")[0]
+    rows = {}
+    for line in section.splitlines():
+        m = re.match(r"\s*\| ``([\w.]+)`` \| (.*?) \| (.+) \|\s*$", line)
+        if m:
+            assert m[1] not in rows, f"{m[1]} documented twice"
+            rows[m[1]] = m[2]
+    return rows
+
+
+def test_every_config_key_is_documented_with_its_default() -> None:
+    """The docstring's table is written text: it must name exactly the dataclass fields
+    (nested ``action.*``, ``observation.*``) and give their defaults."""
+    doc = _documented_config()
+    nested = {"action": T.ActionConfig, "observation": T.ObservationConfig}
+    fields: dict[str, dataclasses.Field] = {}
+    for f in dataclasses.fields(T.TrackConfig):
+        if f.name in nested:
+            fields.update({f"{f.name}.{g.name}": g for g in dataclasses.fields(nested[f.name])})
         else:
-            assert f"``{key}``" in doc, key
-    assert 'gym.make("FourWSTrack-v0"' in doc
+            fields[f.name] = f
+    assert set(doc) == set(fields), (sorted(set(fields) - set(doc)), sorted(set(doc) - set(fields)))
+    defaults = T.FourWSTrackEnv.default_config()
+    for key, cell in doc.items():
+        want: Any = defaults
+        for part in key.split("."):
+            want = want[part]
+        f = fields[key]
+        if f.default_factory is not dataclasses.MISSING and isinstance(want, dict):
+            assert cell == f"``{getattr(f.default_factory, '__name__', '?')}()``", key
+        elif cell.startswith("``"):
+            assert ast.literal_eval(cell.strip("`")) == want, key
+        else:  # a formula such as radians(15)
+            assert eval(cell, {"radians": math.radians}) == pytest.approx(want), key
+    assert 'gym.make("FourWSTrack-v0"' in (T.FourWSTrackEnv.__doc__ or "")
+
+
+def test_yaml_config_reads_exponents_as_numbers(tmp_path: Path) -> None:
+    """PyYAML's YAML 1.1 reads 1e5 as a string; the project's loader reads it as a number."""
+    import yaml
+
+    path = tmp_path / "track.yaml"
+    path.write_text("mu: 8e-1\ntermination_cost: 2.5e1\naction:\n  acceleration_max: 3e0\n"
+                    "friction_estimator:\n  mode: nominal\n  nominal: 6e-1\n")
+    assert yaml.safe_load(path.read_text())["mu"] == "8e-1"  # the pitfall
+    data = read_yaml(path)
+    env = make(data)
+    c = raw(env).track_config
+    assert (c.mu, c.termination_cost, c.action.acceleration_max) == (0.8, 25.0, 3.0)
+    assert c.friction_estimator.nominal == 0.6
+    assert raw(env).config["action"]["front_steer_max"] == 0.5  # merged with the defaults
+    path.write_text("laps: 1e5\n")
+    with pytest.raises(ValueError, match=r"laps=100000 is out of range"):
+        make(read_yaml(path))
+
+
+def test_none_group_means_defaults_and_partial_groups_merge() -> None:
+    env = make({"sensors": {"yaw_rate_noise_std": 0.01}, "friction_estimator": {"mode": "true"}})
+    u = raw(env)
+    assert u.track_config.sensors.yaw_rate_noise_std == 0.01
+    assert u.track_config.sensors.lateral_accel_noise_std == 0.1  # default kept
+    env.reset(seed=0, options={"config": {"sensors": None}})
+    assert u.track_config.sensors == type(u.track_config.sensors)()
+    assert u.track_config.friction_estimator.mode == "true"
 
 
 # ---- route and the world ----------------------------------------------------------------------
@@ -329,6 +427,123 @@ def test_vehicle_steps_inside_highway_env_road_like_the_env() -> None:
         twin.act({"steer": 0.1})
 
 
+# ---- what the ECU knows ------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("mode", ["true", "nominal", "estimate"])
+def test_ecu_friction_comes_from_the_friction_estimator(mode: str) -> None:
+    fe = {"mode": mode, "nominal": 0.55, "bias": 0.1, "lag_s": 0.2}
+    env = make({"mu": 0.9, "friction_estimator": fe})
+    j = TRACK_OBS.index("mu_observed")
+    seen = set()
+    for seed in range(4):
+        obs, info = env.reset(seed=seed)
+        for _ in range(5):
+            obs, *_, info = env.step(np.zeros(2, np.float32))
+        assert info["mu"] == 0.9
+        assert obs[j] == pytest.approx(info["mu_observed"], abs=1e-6)
+        assert raw(env).vehicle.mu_observed == info["mu_observed"]
+        seen.add(round(info["mu_observed"], 12))
+    if mode == "true":
+        assert seen == {0.9}
+    elif mode == "nominal":
+        assert seen == {0.55}
+    else:  # a per-episode relative bias within +-bias of the road friction
+        assert len(seen) == 4 and all(0.9 * 0.9 <= m <= 0.9 * 1.1 for m in seen)
+
+
+def _replay_ekf(infos: list[dict[str, Any]], mu: float, p: np.ndarray, ekf: EKFParams,
+                dt: float) -> np.ndarray:
+    """The EKF run again from the info stream (inputs and measurements the env reports)."""
+    xh = np.array([0.0, 0.0, infos[0]["vx"]])
+    P = ekf.P0.copy()
+    q = np.square(ekf.process_noise_std)
+    rr = np.square(ekf.measurement_noise_std)
+    A, Pp, Tm = np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((3, 3))
+    uprev = np.array([0.0, 0.0, 0.0, infos[0]["ax_measured"]])
+    out = [xh.copy()]
+    for info in infos[1:]:
+        unow = np.array([info["delta_f"], info["delta_r"], 0.0, info["ax_measured"]])
+        ekf_step_row(xh, P, uprev, unow, info["ay_measured"], info["yaw_rate_measured"], mu, p,
+                     q, rr, dt, A, Pp, Tm)
+        uprev = unow
+        out.append(xh.copy())
+    return np.array(out)
+
+
+def test_ekf_and_estimated_envelope_get_the_nominal_vehicle_and_the_given_friction() -> None:
+    """A perturbed plant on a 0.9 road; the ECU is told mu = 0.6 ("nominal" mode): the EKF
+    (replayed from the reported inputs and measurements) and the estimated envelope must use
+    the nominal vehicle and 0.6, as FourWS-v0's instrumented vehicle does, and neither the
+    plant nor the road friction."""
+    cfg = {"mu": 0.9, "simulation_frequency": 100, "policy_frequency": 100,
+           "target_speed": 12.0, "friction_estimator": {"mode": "nominal", "nominal": 0.6}}
+    env = make(cfg)
+    u = raw(env)
+    nominal = load_vehicle("sedan")
+    plant = nominal.with_changes(
+        mass=1.2 * nominal.mass, yaw_inertia=1.15 * nominal.yaw_inertia,
+        tire={"cornering_stiffness_front": 0.8 * nominal.tire.cornering_stiffness_front},
+    )
+    c = u.track_config
+    u.vehicle = T.FourWSVehicle(None, (0.0, 0.0), 0.0, 12.0, params=nominal, plant=plant,
+                                sensors=c.sensors, ekf=c.ekf, friction_estimator=c.friction_estimator)
+    _, info = env.reset(seed=3)
+    infos = [info]
+    for k in range(150):
+        _, _, term, trunc, info = env.step(np.array([0.08 * math.sin(0.15 * k), 0.3], np.float32))
+        infos.append(info)
+        assert not (term or trunc)
+    est = np.array([[i["beta_hat"], i["yaw_rate_hat"], i["vx_hat"]] for i in infos])
+    assert np.ptp(est[:, 1]) > 0.1  # the car was steered
+    pn, pp = nominal.to_array(), plant.to_array()
+    ours = _replay_ekf(infos, 0.6, pn, c.ekf, 0.01)
+    np.testing.assert_allclose(est, ours, rtol=0, atol=1e-10)
+    # the replay can tell: the plant's parameters or the road's friction give other estimates
+    assert np.max(np.abs(_replay_ekf(infos, 0.6, pp, c.ekf, 0.01) - est)) > 1e-4
+    assert np.max(np.abs(_replay_ekf(infos, 0.9, pn, c.ekf, 0.01) - est)) > 1e-6
+    # the estimated envelope: observed state, applied steer, given friction, measured a_x, pn
+    for i in infos[1::10]:
+        e = V.estimated_envelope_row(i["beta_hat"], i["yaw_rate_hat"], i["vx_hat"],
+                                     i["delta_f"], i["delta_r"], 0.6, i["ax_measured"], pn)
+        got = (i["front_utilization_hat"], i["rear_utilization_hat"],
+               i["yaw_utilization_hat"], i["envelope_margin_hat"])
+        np.testing.assert_allclose(got, e[:4], rtol=0, atol=1e-12)
+    # the true envelope and the plant outputs use the plant and the road
+    assert u.vehicle.p[L.P_M] == plant.mass and u.vehicle.pn[L.P_M] == nominal.mass
+    assert infos[-1]["yaw_rate_max"] == pytest.approx(0.9 * 9.81 / infos[-1]["vx"])
+
+
+def test_track_vehicle_steps_like_the_shared_instrumented_vehicle() -> None:
+    """One physics step of FourWSVehicle equals the front actuator followed by
+    instrumented_step_row with the same arrays (nominal ECU vehicle, plant for the plant)."""
+    env = make({"randomize_start": False})
+    env.reset(seed=2)
+    for _ in range(3):
+        env.step(np.array([0.2, -0.4], np.float32))
+    veh = raw(env).vehicle
+    veh.p[L.P_CF] *= 0.85  # a perturbed plant
+    twin = copy.deepcopy(veh)
+    veh.step(0.01)
+    # the same step by hand through the shared kernel
+    a = twin.aux
+    fa = twin.front
+    dt = float(twin.vc[V.VC_DT])
+    from fourws_gym.physics.vehicle import actuator_update
+
+    df = actuator_update(a[T.kernel.VA_DF], a[T.kernel.VA_CMD_F], fa[T.kernel.FA_MAX],
+                         fa[T.kernel.FA_RATE], 1.0 - math.exp(-dt / fa[T.kernel.FA_TAU]), dt)
+    cmd = np.array([0.0, a[T.kernel.VA_CMD_R], 0.0])
+    k = np.int64(a[T.kernel.VA_STEP] + 1)
+    mu = a[T.kernel.VA_MU]
+    V.instrumented_step_row(twin.x, twin.act_state, cmd, df, a[T.kernel.VA_VT], 0.0, mu, mu,
+                            twin.p, twin.pn, twin.vc, twin.xh, twin.P, twin.ecu, twin.out,
+                            twin.envelope, twin.noise_key, twin.noise_episode, k,
+                            *V.instrumented_scratch(twin.vc))
+    for name in ("x", "act_state", "xh", "P", "ecu", "out", "envelope"):
+        np.testing.assert_array_equal(getattr(veh, name), getattr(twin, name), err_msg=name)
+
+
 # ---- the baseline --------------------------------------------------------------------------------
 
 
@@ -377,11 +592,17 @@ def test_rear_law_dual_critical_speeds() -> None:
 def test_rgb_array_frame_is_drawn_headless(monkeypatch: pytest.MonkeyPatch, driver: str) -> None:
     monkeypatch.setenv("SDL_VIDEODRIVER", driver)  # highway-env's own viewer is black on dummy
     env = make({"target_speed": 10.0}, render_mode="rgb_array")
-    obs, _ = env.reset(seed=0)
+    obs, info0 = env.reset(seed=0)
+    first = np.asarray(env.render())
     policy = TrackFollower.from_env(env)
     for _ in range(100):  # into the first corner: front and rear wheels steered
-        obs, *_ = env.step(policy.predict(obs)[0])
+        obs, *_, info = env.step(policy.predict(obs)[0])
     frame = np.asarray(env.render())
+    # the car moved 50 m and turned; the view followed it (the road under it changed)
+    assert math.hypot(info["x"] - info0["x"], info["y"] - info0["y"]) > 40.0
+    assert abs(info["psi"] - info0["psi"]) > 0.3
+    assert abs(raw(env).vehicle.rear_steering) > 1e-3
+    assert (np.abs(frame.astype(int) - first.astype(int)).sum(axis=2) > 30).mean() > 0.01
     assert frame.shape == (600, 600, 3) and frame.dtype == np.uint8
     assert frame.std() > 20.0
     assert len(np.unique(frame.reshape(-1, 3), axis=0)) > 50

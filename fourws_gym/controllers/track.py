@@ -36,11 +36,28 @@ import numpy as np
 
 from fourws_gym.config import check_range
 from fourws_gym.controllers.baselines import critical_speeds, mode_weight
-from fourws_gym.envs import track_env as T
 from fourws_gym.params import VehicleParams, load_vehicle
 from fourws_gym.physics.reference import zero_sideslip_ratio
+from fourws_gym.spec import TRACK_OBS
 
 __all__ = ["TrackFollower", "TrackGains", "critical_speeds", "mode_weight", "rear_steer_law"]
+
+
+def _column(name: str) -> tuple[int, float]:
+    """Index and SI scale of a FourWSTrack-v0 observation component (spec.TRACK_OBS)."""
+    j = TRACK_OBS.index(name)
+    scale = TRACK_OBS.scales[j]
+    return j, 1.0 if scale is None else float(scale)
+
+
+_BETA = _column("beta_hat")
+_R = _column("yaw_rate_hat")
+_VX = _column("vx_hat")
+_DR = TRACK_OBS.index("delta_r")  # scale: the vehicle's rear steer limit
+_VT = _column("target_speed")
+_EY = _column("lateral_error")
+_EPSI = _column("heading_error")
+_KAPPA = _column("route_curvature")  # the preview components follow the base ones
 
 
 def rear_steer_law(
@@ -138,23 +155,25 @@ class TrackFollower:
         self.rear = bool(rear)
         self.gains = gains or TrackGains()
         self.speeds = critical_speeds(self.vehicle, self.gains.rear_threshold)
-        self.n_obs = T.NOBS_BASE + len(self.preview)
+        self.n_obs = len(TRACK_OBS) + len(self.preview)
         self.n_act = 3 if self.longitudinal else 2
 
     @classmethod
     def from_env(cls, env: Any, **kwargs: Any) -> TrackFollower:
         """Build for the vehicle and the action/observation configuration of a FourWSTrack-v0
         env (wrapped or not)."""
+        from fourws_gym.envs.track import FourWSTrackEnv
+
         u = getattr(env, "unwrapped", env)
-        if not isinstance(u, T.FourWSTrackEnv):
+        if not isinstance(u, FourWSTrackEnv):
             raise ValueError(f"{env!r} is not a FourWSTrack-v0 env")
-        c = u.config
+        c = u.track_config
         return cls(
             vehicle=u.vehicle_params,
-            preview_distances=c["observation"]["preview_distances"],
-            front_steer_max=c["action"]["front_steer_max"],
-            longitudinal=c["action"]["longitudinal"],
-            acceleration_max=c["action"]["acceleration_max"],
+            preview_distances=c.observation.preview_distances,
+            front_steer_max=c.action.front_steer_max,
+            longitudinal=c.action.longitudinal,
+            acceleration_max=c.action.acceleration_max,
             **kwargs,
         )
 
@@ -172,14 +191,17 @@ class TrackFollower:
         if not np.all(np.isfinite(o)):
             raise ValueError("observation contains NaN or inf")
         veh, g = self.vehicle, self.gains
-        beta = o[..., 0] * T.OBS_BETA_SCALE
-        r = o[..., 1] * T.OBS_R_SCALE
-        v = np.maximum(o[..., 2] * T.OBS_VX_SCALE, veh.min_speed)
+        beta = o[..., _BETA[0]] * _BETA[1]
+        r = o[..., _R[0]] * _R[1]
+        v = np.maximum(o[..., _VX[0]] * _VX[1], veh.min_speed)
         rmax = veh.actuators.rear_steer_max
-        dr_now = o[..., 7] * rmax
-        ey = o[..., 14] * T.OBS_LAT_SCALE
-        epsi = o[..., 15] * T.OBS_HEAD_SCALE
-        kap = np.concatenate([o[..., 18:19], o[..., 19 : self.n_obs]], axis=-1) * T.OBS_KAPPA_SCALE
+        dr_now = o[..., _DR] * rmax
+        ey = o[..., _EY[0]] * _EY[1]
+        epsi = o[..., _EPSI[0]] * _EPSI[1]
+        # curvature at the car, then at the preview distances (the components after the base)
+        kap = np.concatenate(
+            [o[..., _KAPPA[0] : _KAPPA[0] + 1], o[..., len(TRACK_OBS) : self.n_obs]], axis=-1
+        ) * _KAPPA[1]
         dist = np.concatenate([[0.0], self.preview])
 
         def kappa_at(d: np.ndarray) -> np.ndarray:
@@ -207,6 +229,6 @@ class TrackFollower:
         a[..., 0] = df / self.front_steer_max
         a[..., 1] = dr / rmax if rmax > 0 else 0.0
         if self.longitudinal:
-            vt = o[..., 13] * T.OBS_VX_SCALE if self.target_speed is None else self.target_speed
+            vt = o[..., _VT[0]] * _VT[1] if self.target_speed is None else self.target_speed
             a[..., 2] = g.speed_gain * (vt - v) / self.acceleration_max
         return np.clip(a, -1.0, 1.0).astype(np.float32), state

@@ -26,8 +26,8 @@ def check_render_size(render_size: object) -> tuple[int, int]:
     """(width, height) in pixels, each an integer in [64, 4096]."""
     ok = isinstance(render_size, Sequence) and not isinstance(render_size, str) and len(render_size) == 2
     if ok:
-        w, h = render_size  # type: ignore[misc]
-        ok = all(isinstance(v, int | np.integer) and not isinstance(v, bool) and 64 <= v <= 4096 for v in (w, h))
+        sizes: list[Any] = list(render_size)  # type: ignore[call-overload]
+        ok = all(isinstance(v, int | np.integer) and not isinstance(v, bool) and 64 <= v <= 4096 for v in sizes)
     if not ok:
         raise ValueError(
             f"render_size={render_size!r} must be (width, height) in pixels, each an integer in [64, 4096]"

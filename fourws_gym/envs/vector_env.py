@@ -89,7 +89,8 @@ class FourWSVectorEnv(VectorEnv):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode={render_mode!r} is not valid; valid: {self.metadata['render_modes']}")
         self.render_size = check_render_size(render_size)
-        modes = {**{m: m for m in _AUTORESET_MODES}, **{v: m for m, v in _AUTORESET_MODES.items()}}
+        modes: dict[Any, AutoresetMode] = {m: m for m in _AUTORESET_MODES}
+        modes.update({v: m for m, v in _AUTORESET_MODES.items()})
         if not isinstance(autoreset_mode, AutoresetMode | str) or autoreset_mode not in modes:
             raise ValueError(
                 f"autoreset_mode={autoreset_mode!r} is not valid; valid: AutoresetMode.NEXT_STEP, "
@@ -117,6 +118,20 @@ class FourWSVectorEnv(VectorEnv):
         self._mask.flags.writeable = False
         self._key_set = False
         self._needs_reset = True
+
+    @property
+    def dt(self) -> float:
+        """The control step [s]."""
+        return self.core.dt
+
+    @property
+    def episode_durations(self) -> np.ndarray:
+        """Each sub-env's episode length [s] (its maneuver's duration; the curriculum's
+        ``episode_duration`` for ``scenario="random"``), shape (N,)."""
+        core = self.core
+        return np.array(
+            [core.curriculum.episode_duration if m is None else m.duration for m in core.maneuvers], dtype=np.float64
+        )
 
     def reset(
         self, *, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None

@@ -2,12 +2,20 @@
 
 ``fastmath`` omits ``nnan``/``ninf`` on purpose: NaN and inf must propagate so that the
 Python layers can raise on them instead of computing with garbage.
+
+numba's on-disk cache checks only the source file of each compiled function, not the files
+of the kernels it calls: after an edit of ``physics/vehicle.py`` the cached task kernel would
+still run the old plant. So the first import compares a fingerprint of every source file of
+the package (names, sizes, modification times) with the one stored beside the caches and,
+when they differ, deletes the package's numba caches before anything compiles.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, TypeVar
 
 from numba import njit
@@ -18,6 +26,35 @@ F = TypeVar("F", bound=Callable[..., Any])
 FASTMATH: set[str] | bool = (
     {"nsz", "arcp", "contract", "reassoc"} if os.environ.get("FOURWS_FASTMATH", "1") == "1" else False
 )
+_PKG = Path(__file__).resolve().parent.parent
+
+
+def _fingerprint() -> str:
+    h = hashlib.sha256()
+    for path in sorted(_PKG.rglob("*.py")):
+        st = path.stat()
+        h.update(f"{path.relative_to(_PKG)}:{st.st_size}:{st.st_mtime_ns};".encode())
+    return h.hexdigest()
+
+
+def _drop_stale_caches() -> None:
+    """Delete the package's numba caches when any of its sources changed since they were
+    written (best effort: a read-only install keeps what it has)."""
+    try:
+        stamp = _PKG / "physics" / "__pycache__" / "fourws_sources.sha256"
+        now = _fingerprint()
+        if stamp.exists() and stamp.read_text() == now:
+            return
+        for pattern in ("*.nbi", "*.nbc"):
+            for f in _PKG.rglob(pattern):
+                f.unlink(missing_ok=True)
+        stamp.parent.mkdir(exist_ok=True)
+        stamp.write_text(now)
+    except OSError:
+        pass
+
+
+_drop_stale_caches()
 
 
 def jit(fn: F | None = None, *, inline: str = "never") -> Any:

@@ -12,7 +12,12 @@ delegate here.
 * the brush tire's saturation slip angle of an axle (seed 000 §3):
   alpha_sat = arctan(3 mu F_z kappa / C), kappa = sqrt(1 - (F_x / (mu F_z))^2);
 * the understeer gradient of the linear single-track model:
-  K = m / l^2 (b / C_f - a / C_r) [s^2/m^2], r_ss = v delta / (l (1 + K v^2)).
+  K = m / l^2 (b / C_f - a / C_r) [s^2/m^2], r_ss = v delta / (l (1 + K v^2));
+* the rate of the fastest body mode and the internal steps an explicit integrator needs:
+  the spectral radius of the linear 2-DOF matrix A (seed 001 eq. 12) is bounded by its
+  row-sum norm rho = max(|a11| + |a12|, |a21| + |a22|) [1/s] (the nonlinear tires' slope never
+  exceeds C), and RK4 (or the EKF's Euler prediction) stays stable and accurate with
+  h rho <= :data:`H_RHO_MAX`: a step ``dt`` is split into ceil(dt rho / H_RHO_MAX) steps.
 
 Each formula is written once with numpy operations, so the same function compiles for the
 scalar kernels and runs on numpy arrays: ``axle_loads(...)`` inside numba code,
@@ -21,6 +26,8 @@ scalar kernels and runs on numpy arrays: ``axle_loads(...)`` inside numba code,
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from fourws_gym.physics import layout as L
@@ -28,13 +35,18 @@ from fourws_gym.physics._jit import jit
 
 __all__ = [
     "GRAVITY",
+    "H_RHO_MAX",
     "KAPPA_MIN_RATIO",
     "LOAD_FLOOR",
+    "MAX_INTERNAL_STEPS",
     "alpha_sat_array",
     "alpha_sat_axle",
     "axle_loads",
     "axle_loads_array",
     "axle_loads_row",
+    "fastest_mode_rate",
+    "fastest_mode_rate_row",
+    "internal_steps",
     "longitudinal_split",
     "understeer_gradient",
     "understeer_gradient_row",
@@ -42,6 +54,10 @@ __all__ = [
 
 GRAVITY = 9.81  # [m/s^2]
 LOAD_FLOOR = 0.05  # minimum axle (and wheel) load as a share of its static value [-]
+# the largest h rho of an explicit step (RK4's real stability limit is 2.79, Euler's 2)
+H_RHO_MAX = 1.0
+# the most internal steps a control step may need; vehicles needing more are refused
+MAX_INTERNAL_STEPS = 2000
 # |F_x| / (mu F_z) is kept below this, so that kappa = sqrt(1 - q^2) stays > 0.0999
 KAPPA_MIN_RATIO = 0.995
 
@@ -93,6 +109,36 @@ def understeer_gradient(m: float, a: float, b: float, cf: float, cr: float) -> f
 def understeer_gradient_row(p: np.ndarray) -> float:
     """:func:`understeer_gradient` of the vehicle in parameter row ``p``."""
     return understeer_gradient(p[L.P_M], p[L.P_A], p[L.P_B], p[L.P_CF], p[L.P_CR])
+
+
+
+@jit(inline="always")
+def fastest_mode_rate(m: float, iz: float, a: float, b: float, cf: float, cr: float, v: float) -> float:
+    """Row-sum norm of the linear 2-DOF system matrix at speed ``v`` [1/s]: an upper bound of
+    the rate of the fastest body mode (mass ``m`` [kg], yaw inertia ``iz`` [kg m^2], CoG
+    distances [m], axle stiffnesses [N/rad])."""
+    a11 = (cf + cr) / (m * v)
+    a12 = abs(a * cf - b * cr) / (m * v * v) + 1.0
+    a21 = abs(a * cf - b * cr) / iz
+    a22 = (a * a * cf + b * b * cr) / (iz * v)
+    return max(a11 + a12, a21 + a22)
+
+
+@jit(inline="always")
+def fastest_mode_rate_row(p: np.ndarray, v: float) -> float:
+    """:func:`fastest_mode_rate` of the vehicle in parameter row ``p`` at speed ``v`` (at
+    least the model's minimum speed)."""
+    return fastest_mode_rate(
+        p[L.P_M], p[L.P_IZ], p[L.P_A], p[L.P_B], p[L.P_CF], p[L.P_CR], max(v, p[L.P_VMIN])
+    )
+
+
+@jit(inline="always")
+def internal_steps(dt: float, rate: float, minimum: int) -> int:
+    """Steps a span ``dt`` [s] is split into: at least ``minimum``, and enough that each
+    step h has h x ``rate`` <= :data:`H_RHO_MAX` (capped at :data:`MAX_INTERNAL_STEPS`)."""
+    n = int(math.ceil(dt * rate / H_RHO_MAX - 1.0e-9))
+    return min(max(n, minimum, 1), MAX_INTERNAL_STEPS)
 
 
 # the same formulas on numpy arrays (broadcasting), for the controllers and plotting

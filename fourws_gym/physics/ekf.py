@@ -26,7 +26,13 @@ import numpy as np
 
 from fourws_gym.physics import layout as L
 from fourws_gym.physics._jit import jit
-from fourws_gym.physics.common import KAPPA_MIN_RATIO, axle_loads_row, longitudinal_split
+from fourws_gym.physics.common import (
+    KAPPA_MIN_RATIO,
+    axle_loads_row,
+    fastest_mode_rate_row,
+    internal_steps,
+    longitudinal_split,
+)
 from fourws_gym.physics.tires import brush_fy_dfy_scalar, friction_reduction_scalar
 
 __all__ = ["ekf_batch", "ekf_jacobians", "ekf_step", "ekf_step_row"]
@@ -132,14 +138,32 @@ def ekf_step_row(
     ``u_prev``/``u_now`` rows are (delta_f, delta_r, M_z, a_x,m) of step k-1 and k; ``q`` and
     ``rr`` the diagonals of Q and R; ``A``, ``Pp``, ``T`` scratch (3, 3) arrays.
     """
-    res = ekf_model_row(xh[0], xh[1], xh[2], u_prev[0], u_prev[1], u_prev[2], u_prev[3], mu, p)
-    # predict
-    xb = xh[0] + dt * res[0]
-    xr = xh[1] + dt * res[1]
-    xv = xh[2] + dt * res[2]
-    for i in range(3):
-        for j in range(3):
-            A[i, j] = dt * res[3 + 3 * i + j] + (1.0 if i == j else 0.0)
+    # predict: Euler x + h f(x, u) in n steps (n = 1 unless the model's fastest mode needs
+    # more, see physics.common.internal_steps); A = prod_k (I + h J_k)
+    n = internal_steps(dt, fastest_mode_rate_row(p, xh[2]), 1)
+    h = dt / n
+    xb = xh[0]
+    xr = xh[1]
+    xv = xh[2]
+    for k in range(n):
+        res = ekf_model_row(xb, xr, xv, u_prev[0], u_prev[1], u_prev[2], u_prev[3], mu, p)
+        if k == 0:
+            for i in range(3):
+                for j in range(3):
+                    A[i, j] = h * res[3 + 3 * i + j] + (1.0 if i == j else 0.0)
+        else:  # A <- (I + h J) A, with Pp and T as scratch
+            for i in range(3):
+                for j in range(3):
+                    Pp[i, j] = h * res[3 + 3 * i + j] + (1.0 if i == j else 0.0)
+            for i in range(3):
+                for j in range(3):
+                    T[i, j] = Pp[i, 0] * A[0, j] + Pp[i, 1] * A[1, j] + Pp[i, 2] * A[2, j]
+            for i in range(3):
+                for j in range(3):
+                    A[i, j] = T[i, j]
+        xb = xb + h * res[0]
+        xr = xr + h * res[1]
+        xv = max(xv + h * res[2], p[L.P_VMIN])
     # Pp = A P A^T + Q  (T = A P, then T A^T; symmetric: upper triangle, mirrored)
     _sandwich(A, P, Pp, T)
     for i in range(3):

@@ -21,6 +21,7 @@ import numpy as np
 
 from fourws_gym.physics import layout as L
 from fourws_gym.physics._jit import jit
+from fourws_gym.physics.common import internal_steps
 
 __all__ = [
     "linear_2dof_matrices",
@@ -34,8 +35,10 @@ __all__ = [
 def ref_step_row(
     beta: float, r: float, df: float, v: float, p: np.ndarray, dt: float
 ) -> tuple[float, float]:
-    """One RK4 step of the reference model (front steer only: the driver's intended
-    response), inputs held; the coefficients are computed once per step."""
+    """The reference model over ``dt`` (front steer only: the driver's intended response),
+    input held: RK4 in as many steps as its fastest mode needs
+    (:func:`~fourws_gym.physics.common.internal_steps`; one at the default dt for cars of
+    ordinary mass and inertia); the coefficients are computed once."""
     m = p[L.P_M]
     iz = p[L.P_IZ]
     a = p[L.P_A]
@@ -50,25 +53,27 @@ def ref_step_row(
     a22 = -(a * a * cf + b * b * cr) / iz * inv_v
     u1 = cf * inv_mv * df
     u2 = a * cf / iz * df
-    k1b = a11 * beta + a12 * r + u1
-    k1r = a21 * beta + a22 * r + u2
-    b2 = beta + 0.5 * dt * k1b
-    r2 = r + 0.5 * dt * k1r
-    k2b = a11 * b2 + a12 * r2 + u1
-    k2r = a21 * b2 + a22 * r2 + u2
-    b3 = beta + 0.5 * dt * k2b
-    r3 = r + 0.5 * dt * k2r
-    k3b = a11 * b3 + a12 * r3 + u1
-    k3r = a21 * b3 + a22 * r3 + u2
-    b4 = beta + dt * k3b
-    r4 = r + dt * k3r
-    k4b = a11 * b4 + a12 * r4 + u1
-    k4r = a21 * b4 + a22 * r4 + u2
-    w = dt / 6.0
-    return (
-        beta + w * (k1b + 2.0 * k2b + 2.0 * k3b + k4b),
-        r + w * (k1r + 2.0 * k2r + 2.0 * k3r + k4r),
-    )
+    n = internal_steps(dt, max(abs(a11) + abs(a12), abs(a21) + abs(a22)), 1)
+    h = dt / n
+    for _ in range(n):
+        k1b = a11 * beta + a12 * r + u1
+        k1r = a21 * beta + a22 * r + u2
+        b2 = beta + 0.5 * h * k1b
+        r2 = r + 0.5 * h * k1r
+        k2b = a11 * b2 + a12 * r2 + u1
+        k2r = a21 * b2 + a22 * r2 + u2
+        b3 = beta + 0.5 * h * k2b
+        r3 = r + 0.5 * h * k2r
+        k3b = a11 * b3 + a12 * r3 + u1
+        k3r = a21 * b3 + a22 * r3 + u2
+        b4 = beta + h * k3b
+        r4 = r + h * k3r
+        k4b = a11 * b4 + a12 * r4 + u1
+        k4r = a21 * b4 + a22 * r4 + u2
+        w = h / 6.0
+        beta = beta + w * (k1b + 2.0 * k2b + 2.0 * k3b + k4b)
+        r = r + w * (k1r + 2.0 * k2r + 2.0 * k3r + k4r)
+    return beta, r
 
 
 def _geom(vehicle: object) -> tuple[float, float, float, float, float, float]:

@@ -27,7 +27,10 @@ D = 2 M_z / (d (cos delta_f + cos delta_r)), and the body feels the moment the t
 M_D = d/2 ((F_x,fr - F_x,fl) cos delta_f + (F_x,rr - F_x,rl) cos delta_r) (seed 001 eq. 8).
 
 Integration: classic RK4 of the body states (v_x, v_y, r), inputs held over the control step
-(zero-order hold), ``n_substeps`` substeps per control step ``dt``; heading and position follow
+(zero-order hold), ``n_substeps`` substeps per control step ``dt``, or more where the fastest
+body mode needs them (h rho <= 1 with rho the row-sum bound of the linear model's rate at the
+current speed, :func:`fourws_gym.physics.common.internal_steps`: light cars, tiny yaw
+inertias, large dt and low speeds integrate stably); heading and position follow
 each substep with the trapezoid / midpoint rule on the RK4 states (second order, they do not
 feed back into the forces). The actuators (first-order lag, rate and angle limits) are
 updated once per substep before the RK4 substep, with the exact solution of the lag.
@@ -54,6 +57,8 @@ from fourws_gym.physics.common import (
     KAPPA_MIN_RATIO,
     LOAD_FLOOR,
     axle_loads_row,
+    fastest_mode_rate_row,
+    internal_steps,
     longitudinal_split,
 )
 from fourws_gym.physics.tires import (
@@ -233,8 +238,10 @@ def plant_step_row(
     :param mu: friction coefficient over the step [-]
     :param p: parameter row
     :param dt: control step [s]
-    :param n_sub: RK4 substeps per control step
+    :param n_sub: RK4 substeps per control step, at least; more when the fastest body mode
+        needs them (:func:`~fourws_gym.physics.common.internal_steps`)
     """
+    n_sub = internal_steps(dt, fastest_mode_rate_row(p, x[L.X_VX]), n_sub)
     h = dt / n_sub
     vx = x[L.X_VX]
     vy = x[L.X_VY]

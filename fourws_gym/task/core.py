@@ -20,6 +20,7 @@ from fourws_gym.config import build, check_choice, check_int, check_range, to_di
 from fourws_gym.curriculum import NCU, Curriculum
 from fourws_gym.params import EKFParams, SensorParams, VehicleParams, load_vehicle
 from fourws_gym.physics import layout as L
+from fourws_gym.physics.common import H_RHO_MAX, MAX_INTERNAL_STEPS, fastest_mode_rate
 from fourws_gym.scenarios import SCENARIOS, make_scenario, maneuver_from_series
 from fourws_gym.spec import ACTUATOR_MODES, MU_OBSERVATION_MODES
 from fourws_gym.task import kernel as K
@@ -50,6 +51,32 @@ class FrictionEstimator:
         check_range("lag_s", self.lag_s, 1.0e-3, 10.0)
         check_range("bias", self.bias, 0.0, 0.5)
         check_range("nominal", self.nominal, 0.05, 1.5)
+
+
+def check_integrable(vehicle: VehicleParams, dt: float, curriculum: Curriculum | None) -> None:
+    """Refuse a vehicle whose fastest body mode would need more than MAX_INTERNAL_STEPS
+    integration steps per control step ``dt`` at its minimum speed (with the curriculum's
+    worst plant perturbation): a clear error instead of a blow-up."""
+    m, iz, c = 1.0, 1.0, 1.0
+    if curriculum is not None:
+        m = 1.0 - curriculum.randomize_mass
+        iz = 1.0 - curriculum.randomize_inertia
+        c = 1.0 + curriculum.randomize_stiffness
+    t = vehicle.tire
+    rate = fastest_mode_rate.py_func(
+        vehicle.mass * m, vehicle.yaw_inertia * iz, vehicle.cg_to_front_axle, vehicle.cg_to_rear_axle,
+        t.cornering_stiffness_front * c, t.cornering_stiffness_rear * c, vehicle.min_speed,
+    )
+    need = dt * rate / H_RHO_MAX
+    if need > MAX_INTERNAL_STEPS:
+        raise ValueError(
+            f"vehicle {vehicle.name!r} cannot be integrated stably: its fastest body mode at min_speed="
+            f"{vehicle.min_speed} m/s has a rate of {rate:.3g} 1/s (mass={vehicle.mass}, yaw_inertia="
+            f"{vehicle.yaw_inertia}, cornering stiffness {t.cornering_stiffness_front:g}/"
+            f"{t.cornering_stiffness_rear:g} N/rad), which needs {need:.0f} integration steps per dt={dt} s; "
+            f"at most {MAX_INTERNAL_STEPS} are allowed: raise the yaw inertia or mass, lower the stiffness, "
+            f"raise min_speed or lower dt"
+        )
 
 
 def _bool(name: str, value: object) -> bool:
@@ -132,6 +159,9 @@ class TaskCore:
                     )
         self.vehicles = vehicles
         self.vehicle = vehicles[0]
+        random = isinstance(scenario, str) and scenario == "random"
+        for v in {id(v): v for v in vehicles}.values():
+            check_integrable(v, self.dt, self.curriculum if random else None)
 
         # scenarios
         self.random = isinstance(scenario, str) and scenario == "random"
@@ -243,6 +273,20 @@ class TaskCore:
         if not builtin:
             assert prev is not None
             self._python_reward(prev, autoreset)
+        if not (np.isfinite(self.obs).all() and np.isfinite(self.reward).all()):
+            self._raise_non_finite()
+
+    def _raise_non_finite(self) -> None:
+        """Name the first sub-env, its step and its first non-finite quantity."""
+        bad = ~(np.isfinite(self.obs).all(axis=1) & np.isfinite(self.reward))
+        i = int(np.flatnonzero(bad)[0])
+        cols = [n for j, n in enumerate(K.INFO_NAMES) if not np.isfinite(self.info[i, j])]
+        what = cols[0] if cols else ("reward" if not np.isfinite(self.reward[i]) else "observation")
+        raise FloatingPointError(
+            f"sub-env {i} (episode {int(self.episode[i])}, step {int(self.step_count[i])}, vehicle "
+            f"{self.vehicles[i].name!r}) produced a non-finite {what}"
+            f" (non-finite info: {cols})" + "; please report this with the env arguments"
+        )
 
     def info_columns(self, info: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """The info matrix as columns by name (views)."""
