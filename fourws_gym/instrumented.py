@@ -210,7 +210,7 @@ def instrumented_reset_row(
     _true_envelope(x, act, out, df_base, p, mu, env)
 
 
-@jit
+@jit(inline="always")
 def instrumented_step_row(
     x: np.ndarray, act: np.ndarray, cmd: np.ndarray, df_base: float, vt: float, ap: float,
     mu: float, mu_next: float, p: np.ndarray, pn: np.ndarray, vc: np.ndarray,
@@ -254,7 +254,7 @@ def instrumented_step_row(
     _true_envelope(x, act, out, df_base, p, mu_next, env)
 
 
-@jit
+@jit(inline="always")
 def estimated_envelope_row(
     beta: float, r: float, vx: float, df: float, dr: float, mu: float, axm: float, pn: np.ndarray,
 ) -> tuple[float, float, float, float, float, float, float, float]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import numbers
 from collections.abc import Sequence
 from typing import Any
@@ -15,16 +16,21 @@ __all__ = ["MAX_SEED", "check_action", "check_seed", "check_seeds", "info_row_to
 MAX_SEED = 2**62  # seeds are in [0, MAX_SEED); the vector env's s + i must stay below it too
 
 
-def check_action(action: Any, n_actions: int, batch: int | None) -> np.ndarray:
+def check_action(action: Any, n_actions: int, batch: int | None, clip: bool = True) -> np.ndarray:
     """Validate an action (shape, real numbers, finiteness), then clip it to [-1, 1]
     (documented behaviour).
 
     :param action: the action (n_actions,) or the batch (batch, n_actions)
     :param n_actions: commanded actuators
     :param batch: number of sub-envs, or None for a single env
-    :return: the clipped float64 array
+    :param clip: clip here (False: the caller's kernel clips)
+    :return: the (clipped) float64 array
     """
     want = (n_actions,) if batch is None else (batch, n_actions)
+    if isinstance(action, np.ndarray) and action.dtype.kind == "f" and action.shape == want:
+        a = action.astype(np.float64)
+        if math.isfinite(float(a.sum())):
+            return np.clip(a, -1.0, 1.0) if clip else a
     if isinstance(action, str | bytes | dict):
         raise ValueError(f"action={action!r} must be an array of {want} real numbers in [-1, 1]")
     try:

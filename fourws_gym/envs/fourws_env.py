@@ -262,12 +262,10 @@ class FourWSEnv(gym.Env[np.ndarray, np.ndarray]):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._needs_reset:
             raise RuntimeError("call reset() before step() (and after an episode ended)")
-        a = check_action(action, self._n_act, None)
+        a = check_action(action, self._n_act, None, clip=False)
         core = self.core
         core.step(a[None, :], self._autoreset)
         obs = core.obs[0].astype(np.float32)
-        if not np.isfinite(obs).all():
-            raise FloatingPointError(f"non-finite observation {obs!r}: please report this bug")
         terminated = bool(core.terminated[0])
         truncated = bool(core.truncated[0])
         self._needs_reset = terminated or truncated

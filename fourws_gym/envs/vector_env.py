@@ -158,7 +158,7 @@ class FourWSVectorEnv(VectorEnv):
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         if self._needs_reset:
             raise RuntimeError("call reset() before step()")
-        a = check_action(actions, self._n_act, self.num_envs)
+        a = check_action(actions, self._n_act, self.num_envs, clip=False)
         core = self.core
         same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
         core.step(a, self._no_reset if same_step else self._autoreset)

@@ -43,7 +43,7 @@ __all__ = [
     "saturation_angles",
 ]
 
-@jit
+@jit(inline="always")
 def envelope_row(
     beta: float,
     r: float,

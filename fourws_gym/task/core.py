@@ -257,24 +257,24 @@ class TaskCore:
         )
 
     def step(self, action: np.ndarray, autoreset: np.ndarray) -> None:
-        """Advance all envs; ``action`` is (N, n_actions) already validated and clipped;
-        envs flagged in ``autoreset`` reset instead (NEXT_STEP)."""
+        """Advance all envs; ``action`` is (N, n_actions), validated (finite), clipped to
+        [-1, 1] here; envs flagged in ``autoreset`` reset instead (NEXT_STEP)."""
         self.cmd[:, self.action_index] = action
         builtin = self.reward_fn.builtin
         prev = None if builtin else self.aux[:, K.X_PREV_A : K.X_PREV_A + 3].copy()
         self.info = np.empty((self.num_envs, K.NINFO))
         self.rew = np.zeros((self.num_envs, len(self.reward_names))) if not builtin else np.empty_like(self.rew)
-        K.env_step(
+        finite = K.env_step(
             self.cmd, autoreset, self.key, self.episode, self.step_count, self.scen, self.tab,
             self.template, self.p, self.pn, self.cfg, self.cu, self.vc, self.rw, self.x, self.act,
             self.xh, self.P, self.ecu, self.aux, self.out, self.env, self.obs, self.info, self.rew,
             self.reward, self.terminated, self.truncated,
         )
+        if not finite:
+            self._raise_non_finite()
         if not builtin:
             assert prev is not None
             self._python_reward(prev, autoreset)
-        if not (np.isfinite(self.obs).all() and np.isfinite(self.reward).all()):
-            self._raise_non_finite()
 
     def _raise_non_finite(self) -> None:
         """Name the first sub-env, its step and its first non-finite quantity."""

@@ -66,7 +66,7 @@ def _clip(v: float, lo: float, hi: float) -> float:
     return min(max(v, lo), hi)
 
 
-@jit
+@jit(inline="always")
 def info_row(
     x: np.ndarray, act: np.ndarray, xh: np.ndarray, ecu: np.ndarray, out: np.ndarray,
     env: np.ndarray, aux: np.ndarray, p: np.ndarray, pn: np.ndarray, cfg: np.ndarray, mu: float,
@@ -136,7 +136,7 @@ def info_row(
     info[I_VX_OBS] = v_o
 
 
-@jit
+@jit(inline="always")
 def observe_row(info: np.ndarray, p: np.ndarray, obs: np.ndarray) -> None:
     """FourWS-v0's observation (:data:`fourws_gym.spec.FOURWS_OBS`) from an info row; ``p``
     gives the actuator limits."""
@@ -165,7 +165,7 @@ def termination_row(info: np.ndarray, p: np.ndarray, cfg: np.ndarray) -> bool:
     return abs(info[I_BETA]) > cfg[C_BETA_LIMIT] or info[I_VX] < p[L.P_VMIN]
 
 
-@jit
+@jit(inline="always")
 def transition_row(
     s: np.ndarray, tab: np.ndarray, cmd: np.ndarray, x: np.ndarray, act: np.ndarray,
     xh: np.ndarray, P: np.ndarray, ecu: np.ndarray, aux: np.ndarray, out: np.ndarray,
@@ -251,13 +251,16 @@ def env_step(
     x: np.ndarray, act: np.ndarray, xh: np.ndarray, P: np.ndarray, ecu: np.ndarray,
     aux: np.ndarray, out: np.ndarray, env: np.ndarray, obs: np.ndarray, info: np.ndarray,
     rew_terms: np.ndarray, reward: np.ndarray, terminated: np.ndarray, truncated: np.ndarray,
-) -> None:
+) -> bool:
     """Advance every env by one control step (envs flagged ``autoreset`` reset instead: the
     NEXT_STEP autoreset of the vector env).
 
-    ``action`` is (N, 3) in [-1, 1]: (front overlay, rear steer, yaw moment), zero for the
-    actuators the agent does not command. The reward and its terms are computed here for
-    the built-in reward (``cfg[C_BUILTIN_REWARD]``), else left at zero for Python.
+    ``action`` is (N, 3): (front overlay, rear steer, yaw moment), zero for the actuators the
+    agent does not command; it is clipped to [-1, 1] in place (the documented behaviour for
+    out-of-range actions). The reward and its terms are computed here for the built-in
+    reward (``cfg[C_BUILTIN_REWARD]``), else left at zero for Python.
+
+    :return: whether every observation and reward is finite
     """
     n = action.shape[0]
     unow, A, Pp, T, qd, rd = V.instrumented_scratch(vc)
@@ -265,6 +268,7 @@ def env_step(
     one = np.ones(1, dtype=np.bool_)
     n_used = cfg[C_USE_OV] + cfg[C_USE_REAR] + cfg[C_USE_MZ]
     builtin = cfg[C_BUILTIN_REWARD] > 0.5
+    finite = True
     for i in range(n):
         if autoreset[i]:
             episode[i] += 1
@@ -280,6 +284,8 @@ def env_step(
             truncated[i] = False
             continue
         s = scen[i]
+        for j in range(3):
+            action[i, j] = _clip(action[i, j], -1.0, 1.0)
         cmd[L.A_OVERLAY] = action[i, 0] * p[i, L.P_OMAX]
         cmd[L.A_REAR] = action[i, 1] * p[i, L.P_RMAX]
         cmd[L.A_MZ] = action[i, 2] * p[i, L.P_MMAX]
@@ -301,3 +307,9 @@ def env_step(
             aux[i, X_PREV_A + j] = action[i, j]
         terminated[i] = term
         truncated[i] = (not term) and (aux[i, X_T] >= s[M.S_DURATION] - 1.0e-9)
+        acc = reward[i]
+        for j in range(obs.shape[1]):
+            acc += obs[i, j]
+        if not np.isfinite(acc):
+            finite = False
+    return finite

@@ -116,7 +116,7 @@ class RewardWeights:
         return w
 
 
-@jit
+@jit(inline="always")
 def stability_reward_row(
     info: np.ndarray, action: np.ndarray, prev: np.ndarray, n_used: float, terminated: bool,
     w: np.ndarray, terms: np.ndarray,
