@@ -37,7 +37,7 @@ from fourws_gym.physics.ekf import ekf_step_row
 from fourws_gym.physics.envelope import envelope_row
 from fourws_gym.physics.rng import EPISODE_DRAW, hash_normal, hash_normal_pair, hash_uniform
 from fourws_gym.physics.vehicle import outputs_row, plant_step_row
-from fourws_gym.spec import MU_OBSERVATION_MODES
+from fourws_gym.spec import INFO_NAMES, MU_OBSERVATION_MODES
 
 __all__ = [
     "MU_ESTIMATE",
@@ -47,7 +47,9 @@ __all__ = [
     "instrumented_reset_row",
     "instrumented_scratch",
     "instrumented_step_row",
+    "observed_state",
     "vehicle_config",
+    "vehicle_info_row",
 ]
 
 # per-episode draw channels of the instrumented vehicle (the task's own start at 0)
@@ -267,3 +269,88 @@ def estimated_envelope_row(
     return envelope_row(
         beta, r, vx, df, dr, mu, fzf, fzr, fxf, fxr, pn[L.P_CF], pn[L.P_CR], pn[L.P_A], pn[L.P_B],
     )
+
+
+# ---- the vehicle's columns of the info row (spec.INFO_NAMES) -------------------------------
+_I = {name: j for j, name in enumerate(INFO_NAMES)}
+(
+    I_BETA, I_R, I_VX, I_BETA_HAT, I_R_HAT, I_VX_HAT, I_DF, I_DR, I_MU_OBS, I_INSIDE, I_MARGIN,
+    I_MARGIN_FWS, I_FYF, I_FYR, I_FZF, I_FZR, I_AY, I_AX, I_OV, I_MZ, I_ALPHA_F, I_ALPHA_R, I_AFS,
+    I_ARS, I_RMAX, I_X, I_Y, I_PSI, I_AY_M, I_R_M, I_AX_M, I_UF_HAT, I_UR_HAT, I_UY_HAT,
+    I_MARGIN_HAT, I_BETA_OBS, I_R_OBS, I_VX_OBS,
+) = (
+    _I[n] for n in (
+        "beta", "yaw_rate", "vx", "beta_hat", "yaw_rate_hat", "vx_hat", "delta_f", "delta_r",
+        "mu_observed", "inside_envelope", "envelope_margin", "envelope_margin_fws", "Fyf", "Fyr",
+        "Fzf", "Fzr", "ay", "ax", "front_overlay", "yaw_moment", "alpha_f", "alpha_r",
+        "alpha_f_sat", "alpha_r_sat", "yaw_rate_max", "x", "y", "psi", "ay_measured",
+        "yaw_rate_measured", "ax_measured", "front_utilization_hat", "rear_utilization_hat",
+        "yaw_utilization_hat", "envelope_margin_hat", "beta_observed", "yaw_rate_observed",
+        "vx_observed",
+    )
+)
+
+
+@jit(inline="always")
+def observed_state(
+    x: np.ndarray, out: np.ndarray, xh: np.ndarray, pn: np.ndarray, true_state: bool
+) -> tuple[float, float, float]:
+    """(beta, r, v_x) the ECU works with: the EKF estimate, or (``true_state``, an ablation)
+    the plant's true state."""
+    if true_state:
+        return out[L.O_BETA], x[L.X_R], max(x[L.X_VX], pn[L.P_VMIN])
+    return xh[0], xh[1], xh[2]
+
+
+@jit(inline="always")
+def vehicle_info_row(
+    x: np.ndarray, act: np.ndarray, xh: np.ndarray, ecu: np.ndarray, out: np.ndarray,
+    env: np.ndarray, df_base: float, pn: np.ndarray, true_state: bool, info: np.ndarray,
+) -> tuple[float, float, float]:
+    """The vehicle's columns of the info row: true state, estimate, applied steer, forces and
+    loads, measurements, the true envelope and the ECU's estimated envelope (of the observed
+    state, nominal vehicle ``pn``, given friction). The task fills its own columns (r_ref,
+    time, cost, the driver's steer). Returns the observed (beta, r, v_x)."""
+    b_o, r_o, v_o = observed_state(x, out, xh, pn, true_state)
+    df = df_base + act[L.A_OVERLAY]
+    dr = act[L.A_REAR]
+    e = estimated_envelope_row(b_o, r_o, v_o, df, dr, ecu[E_MU_OBS], ecu[E_AX], pn)
+    info[I_BETA] = out[L.O_BETA]
+    info[I_R] = x[L.X_R]
+    info[I_VX] = x[L.X_VX]
+    info[I_BETA_HAT] = xh[0]
+    info[I_R_HAT] = xh[1]
+    info[I_VX_HAT] = xh[2]
+    info[I_DF] = df
+    info[I_DR] = dr
+    info[I_MU_OBS] = ecu[E_MU_OBS]
+    info[I_INSIDE] = 1.0 if env[V_MARGIN] >= 0.0 else 0.0
+    info[I_MARGIN] = env[V_MARGIN]
+    info[I_MARGIN_FWS] = env[V_MARGIN_FWS]
+    info[I_FYF] = out[L.O_FYF]
+    info[I_FYR] = out[L.O_FYR]
+    info[I_FZF] = out[L.O_FZF]
+    info[I_FZR] = out[L.O_FZR]
+    info[I_AY] = out[L.O_AY]
+    info[I_AX] = out[L.O_AX]
+    info[I_OV] = act[L.A_OVERLAY]
+    info[I_MZ] = out[L.O_MZ]
+    info[I_ALPHA_F] = out[L.O_ALPHA_F]
+    info[I_ALPHA_R] = out[L.O_ALPHA_R]
+    info[I_AFS] = env[V_AFS]
+    info[I_ARS] = env[V_ARS]
+    info[I_RMAX] = env[V_RMAX]
+    info[I_X] = x[L.X_X]
+    info[I_Y] = x[L.X_Y]
+    info[I_PSI] = x[L.X_PSI]
+    info[I_AY_M] = ecu[E_AY]
+    info[I_R_M] = ecu[E_R]
+    info[I_AX_M] = ecu[E_AX]
+    info[I_UF_HAT] = e[0]
+    info[I_UR_HAT] = e[1]
+    info[I_UY_HAT] = e[2]
+    info[I_MARGIN_HAT] = e[3]
+    info[I_BETA_OBS] = b_o
+    info[I_R_OBS] = r_o
+    info[I_VX_OBS] = v_o
+    return b_o, r_o, v_o

@@ -72,68 +72,20 @@ def info_row(
     env: np.ndarray, aux: np.ndarray, p: np.ndarray, pn: np.ndarray, cfg: np.ndarray, mu: float,
     info: np.ndarray,
 ) -> None:
-    """Every reported quantity of one env's current state into its info row."""
+    """Every reported quantity of one env's current state into its info row: the vehicle's
+    columns (:func:`fourws_gym.instrumented.vehicle_info_row`) and the task's."""
     dfd = aux[X_SW] / pn[L.P_RATIO]
-    df = dfd + act[L.A_OVERLAY]
-    dr = act[L.A_REAR]
-    if cfg[C_TRUE_STATE] > 0.5:
-        b_o = out[L.O_BETA]
-        r_o = x[L.X_R]
-        v_o = max(x[L.X_VX], pn[L.P_VMIN])
-    else:
-        b_o = xh[0]
-        r_o = xh[1]
-        v_o = xh[2]
-    mu_o = ecu[V.E_MU_OBS]
-    e = V.estimated_envelope_row(b_o, r_o, v_o, df, dr, mu_o, ecu[V.E_AX], pn)
+    b_o, r_o, v_o = V.vehicle_info_row(x, act, xh, ecu, out, env, dfd, pn, cfg[C_TRUE_STATE] > 0.5, info)
     rref_lin = aux[X_REF_R]
-    rmax_o = mu_o * GRAVITY / v_o
-    info[I_BETA] = out[L.O_BETA]
-    info[I_R] = x[L.X_R]
-    info[I_VX] = x[L.X_VX]
-    info[I_BETA_HAT] = xh[0]
-    info[I_R_HAT] = xh[1]
-    info[I_VX_HAT] = xh[2]
-    info[I_DF] = df
-    info[I_DR] = dr
+    rmax_o = ecu[V.E_MU_OBS] * GRAVITY / v_o
     info[I_RREF_LIN] = rref_lin
     info[I_RREF] = _clip(rref_lin, -env[V.V_RMAX], env[V.V_RMAX])
-    info[I_MU] = mu
-    info[I_INSIDE] = 1.0 if env[V.V_MARGIN] >= 0.0 else 0.0
-    info[I_MARGIN] = env[V.V_MARGIN]
-    info[I_COST] = 0.0 if env[V.V_MARGIN] >= 0.0 else 1.0
-    info[I_FYF] = out[L.O_FYF]
-    info[I_FYR] = out[L.O_FYR]
-    info[I_T] = aux[X_T]
-    info[I_AY] = out[L.O_AY]
-    info[I_AX] = out[L.O_AX]
-    info[I_DFD] = dfd
-    info[I_OV] = act[L.A_OVERLAY]
-    info[I_MZ] = out[L.O_MZ]
-    info[I_MARGIN_FWS] = env[V.V_MARGIN_FWS]
-    info[I_ALPHA_F] = out[L.O_ALPHA_F]
-    info[I_ALPHA_R] = out[L.O_ALPHA_R]
-    info[I_X] = x[L.X_X]
-    info[I_Y] = x[L.X_Y]
-    info[I_PSI] = x[L.X_PSI]
-    info[I_SW] = aux[X_SW]
     info[I_RREF_OBS] = _clip(rref_lin, -rmax_o, rmax_o)
-    info[I_MU_OBS] = mu_o
-    info[I_FZF] = out[L.O_FZF]
-    info[I_FZR] = out[L.O_FZR]
-    info[I_MARGIN_HAT] = e[3]
-    info[I_AFS] = env[V.V_AFS]
-    info[I_ARS] = env[V.V_ARS]
-    info[I_RMAX] = env[V.V_RMAX]
-    info[I_AY_M] = ecu[V.E_AY]
-    info[I_R_M] = ecu[V.E_R]
-    info[I_AX_M] = ecu[V.E_AX]
-    info[I_UF_HAT] = e[0]
-    info[I_UR_HAT] = e[1]
-    info[I_UY_HAT] = e[2]
-    info[I_BETA_OBS] = b_o
-    info[I_R_OBS] = r_o
-    info[I_VX_OBS] = v_o
+    info[I_MU] = mu
+    info[I_COST] = 0.0 if env[V.V_MARGIN] >= 0.0 else 1.0
+    info[I_T] = aux[X_T]
+    info[I_DFD] = dfd
+    info[I_SW] = aux[X_SW]
 
 
 @jit(inline="always")

@@ -131,38 +131,40 @@ NINFO = len(INFO_NAMES)
 INFO_BOOL = (*spec.INFO_BOOL, "off_road", "spun_out", "stalled", "is_success")
 INFO_INT = ("laps_completed",)
 _I = {name: j for j, name in enumerate(INFO_NAMES)}
-I_BETA, I_R, I_VX = _I["beta"], _I["yaw_rate"], _I["vx"]
-I_BETA_HAT, I_R_HAT, I_VX_HAT = _I["beta_hat"], _I["yaw_rate_hat"], _I["vx_hat"]
-I_DF, I_DR, I_DFD, I_OV, I_MZ = (
-    _I["delta_f"], _I["delta_r"], _I["delta_f_driver"], _I["front_overlay"], _I["yaw_moment"]
-)
-I_RREF, I_RREF_LIN, I_RREF_OBS = (
-    _I["yaw_rate_ref"], _I["yaw_rate_ref_linear"], _I["yaw_rate_ref_observed"]
-)
-I_MU, I_MU_OBS = _I["mu"], _I["mu_observed"]
-I_INSIDE, I_MARGIN, I_MARGIN_FWS, I_MARGIN_HAT, I_COST = (
-    _I["inside_envelope"], _I["envelope_margin"], _I["envelope_margin_fws"],
-    _I["envelope_margin_hat"], _I["cost"],
-)
-I_FYF, I_FYR, I_FZF, I_FZR = _I["Fyf"], _I["Fyr"], _I["Fzf"], _I["Fzr"]
-I_T, I_AY, I_AX = _I["t"], _I["ay"], _I["ax"]
-I_ALPHA_F, I_ALPHA_R, I_AFS, I_ARS, I_RMAX = (
-    _I["alpha_f"], _I["alpha_r"], _I["alpha_f_sat"], _I["alpha_r_sat"], _I["yaw_rate_max"]
-)
-I_X, I_Y, I_PSI, I_SW = _I["x"], _I["y"], _I["psi"], _I["steering_wheel"]
-I_AY_M, I_R_M, I_AX_M = _I["ay_measured"], _I["yaw_rate_measured"], _I["ax_measured"]
-I_UF_HAT, I_UR_HAT, I_UY_HAT = (
-    _I["front_utilization_hat"], _I["rear_utilization_hat"], _I["yaw_utilization_hat"]
-)
-I_BETA_OBS, I_R_OBS, I_VX_OBS = _I["beta_observed"], _I["yaw_rate_observed"], _I["vx_observed"]
-I_EY, I_EPSI, I_PROG, I_S, I_KAPPA = (
-    _I["lateral_error"], _I["heading_error"], _I["progress"], _I["route_s"],
-    _I["route_curvature"],
-)
-I_OFF, I_SPUN, I_STALL, I_SUCCESS, I_LAPS = (
-    _I["off_road"], _I["spun_out"], _I["stalled"], _I["is_success"], _I["laps_completed"]
-)
-I_VT, I_EL, I_ER = _I["target_speed"], _I["left_edge_distance"], _I["right_edge_distance"]
+I_DF = _I["delta_f"]
+I_DR = _I["delta_r"]
+I_DFD = _I["delta_f_driver"]
+I_RREF = _I["yaw_rate_ref"]
+I_RREF_LIN = _I["yaw_rate_ref_linear"]
+I_RREF_OBS = _I["yaw_rate_ref_observed"]
+I_MU = _I["mu"]
+I_MU_OBS = _I["mu_observed"]
+I_MARGIN_HAT = _I["envelope_margin_hat"]
+I_COST = _I["cost"]
+I_T = _I["t"]
+I_SW = _I["steering_wheel"]
+I_AY_M = _I["ay_measured"]
+I_R_M = _I["yaw_rate_measured"]
+I_AX_M = _I["ax_measured"]
+I_UF_HAT = _I["front_utilization_hat"]
+I_UR_HAT = _I["rear_utilization_hat"]
+I_UY_HAT = _I["yaw_utilization_hat"]
+I_BETA_OBS = _I["beta_observed"]
+I_R_OBS = _I["yaw_rate_observed"]
+I_VX_OBS = _I["vx_observed"]
+I_EY = _I["lateral_error"]
+I_EPSI = _I["heading_error"]
+I_PROG = _I["progress"]
+I_S = _I["route_s"]
+I_KAPPA = _I["route_curvature"]
+I_OFF = _I["off_road"]
+I_SPUN = _I["spun_out"]
+I_STALL = _I["stalled"]
+I_SUCCESS = _I["is_success"]
+I_LAPS = _I["laps_completed"]
+I_VT = _I["target_speed"]
+I_EL = _I["left_edge_distance"]
+I_ER = _I["right_edge_distance"]
 
 # ---- observation (spec.TRACK_OBS, then the curvature preview) -------------------------------
 _O = spec.TRACK_OBS
@@ -332,69 +334,20 @@ def info_row(
     "driver" steer is the front steering actuator's angle and r_ref is v_x times the route's
     curvature at the car."""
     dfa = aux[VA_DF]
-    df = dfa + act[L.A_OVERLAY]
-    dr = act[L.A_REAR]
     vx = x[L.X_VX]
-    if tcfg[TC_TRUE_STATE] > 0.5:
-        b_o = out[L.O_BETA]
-        r_o = x[L.X_R]
-        v_o = max(vx, pn[L.P_VMIN])
-    else:
-        b_o = xh[0]
-        r_o = xh[1]
-        v_o = xh[2]
-    mu_o = ecu[V.E_MU_OBS]
-    e = V.estimated_envelope_row(b_o, r_o, v_o, df, dr, mu_o, ecu[V.E_AX], pn)
+    b_o, r_o, v_o = V.vehicle_info_row(x, act, xh, ecu, out, env, dfa, pn, tcfg[TC_TRUE_STATE] > 0.5, info)
     kappa = ts[TS_KAPPA]
     rmax = env[V.V_RMAX]
     rref_lin = max(vx, p[L.P_VMIN]) * kappa
-    rmax_o = mu_o * GRAVITY / v_o
-    info[I_BETA] = out[L.O_BETA]
-    info[I_R] = x[L.X_R]
-    info[I_VX] = vx
-    info[I_BETA_HAT] = xh[0]
-    info[I_R_HAT] = xh[1]
-    info[I_VX_HAT] = xh[2]
-    info[I_DF] = df
-    info[I_DR] = dr
+    rmax_o = ecu[V.E_MU_OBS] * GRAVITY / v_o
     info[I_RREF_LIN] = rref_lin
     info[I_RREF] = _clip(rref_lin, -rmax, rmax)
     info[I_RREF_OBS] = _clip(v_o * kappa, -rmax_o, rmax_o)
     info[I_MU] = aux[VA_MU]
-    info[I_MU_OBS] = mu_o
-    info[I_INSIDE] = 1.0 if env[V.V_MARGIN] >= 0.0 else 0.0
-    info[I_MARGIN] = env[V.V_MARGIN]
-    info[I_MARGIN_FWS] = env[V.V_MARGIN_FWS]
     info[I_COST] = ts[TS_COST]
-    info[I_FYF] = out[L.O_FYF]
-    info[I_FYR] = out[L.O_FYR]
-    info[I_FZF] = out[L.O_FZF]
-    info[I_FZR] = out[L.O_FZR]
     info[I_T] = aux[VA_T]
-    info[I_AY] = out[L.O_AY]
-    info[I_AX] = out[L.O_AX]
     info[I_DFD] = dfa
-    info[I_OV] = act[L.A_OVERLAY]
-    info[I_MZ] = out[L.O_MZ]
-    info[I_ALPHA_F] = out[L.O_ALPHA_F]
-    info[I_ALPHA_R] = out[L.O_ALPHA_R]
-    info[I_AFS] = env[V.V_AFS]
-    info[I_ARS] = env[V.V_ARS]
-    info[I_RMAX] = rmax
-    info[I_X] = x[L.X_X]
-    info[I_Y] = x[L.X_Y]
-    info[I_PSI] = x[L.X_PSI]
     info[I_SW] = dfa * pn[L.P_RATIO]
-    info[I_AY_M] = ecu[V.E_AY]
-    info[I_R_M] = ecu[V.E_R]
-    info[I_AX_M] = ecu[V.E_AX]
-    info[I_UF_HAT] = e[0]
-    info[I_UR_HAT] = e[1]
-    info[I_UY_HAT] = e[2]
-    info[I_MARGIN_HAT] = e[3]
-    info[I_BETA_OBS] = b_o
-    info[I_R_OBS] = r_o
-    info[I_VX_OBS] = v_o
     # the track's columns
     closed = tcfg[TC_CLOSED] > 0.5
     info[I_EY] = ts[TS_EY]
