@@ -135,6 +135,7 @@ def sample_scenario(key: np.int64, ep: np.int64, cu: np.ndarray, pn: np.ndarray,
     s[M.S_MU0] = mu0
     s[M.S_MU1] = mu0
     s[M.S_MU_T] = M.NO_JUMP
+    s[M.S_COAST] = M.NO_JUMP
     if u(3) < cu[CU_P_JUMP]:
         s[M.S_MU_T] = 1.0 + (dur - 2.0) * u(4)
         s[M.S_MU1] = cu[CU_MU_MIN] + (cu[CU_MU_MAX] - cu[CU_MU_MIN]) * u(5)

@@ -32,7 +32,7 @@ import numpy as np
 
 from fourws_gym.physics import layout as L
 from fourws_gym.physics._jit import jit
-from fourws_gym.physics.common import axle_loads_row, longitudinal_split
+from fourws_gym.physics.common import axle_capacities_row, axle_loads_row, longitudinal_split
 from fourws_gym.physics.ekf import ekf_step_row
 from fourws_gym.physics.envelope import envelope_row
 from fourws_gym.physics.rng import EPISODE_DRAW, hash_normal, hash_normal_pair, hash_uniform
@@ -161,8 +161,7 @@ def _true_envelope(x: np.ndarray, act: np.ndarray, out: np.ndarray, df_base: flo
     vx = max(x[L.X_VX], p[L.P_VMIN])
     e = envelope_row(
         out[L.O_BETA], x[L.X_R], vx, df_base + act[L.A_OVERLAY], act[L.A_REAR], mu,
-        out[L.O_FZF], out[L.O_FZR], out[L.O_FXF], out[L.O_FXR],
-        p[L.P_CF], p[L.P_CR], p[L.P_A], p[L.P_B],
+        out[L.O_CAPF], out[L.O_CAPR], p[L.P_CF], p[L.P_CR], p[L.P_A], p[L.P_B],
     )
     for j in range(NV):
         env[j] = e[j]
@@ -258,17 +257,18 @@ def instrumented_step_row(
 
 @jit(inline="always")
 def estimated_envelope_row(
-    beta: float, r: float, vx: float, df: float, dr: float, mu: float, axm: float, pn: np.ndarray,
+    beta: float, r: float, vx: float, df: float, dr: float, mu: float, axm: float, aym: float,
+    mz: float, pn: np.ndarray,
 ) -> tuple[float, float, float, float, float, float, float, float]:
     """The envelope as the ECU sees it: the observed state (beta, r, v_x), the applied steer
-    angles, the given friction, the nominal vehicle ``pn`` and the measured a_x (axle loads
-    and longitudinal forces from m a_x,m). Returns :func:`~fourws_gym.physics.envelope.
-    envelope_row`'s tuple."""
+    angles, the given friction, the nominal vehicle ``pn``, the measured a_x (axle loads and
+    longitudinal forces from m a_x,m) and, two-track, the measured a_y (wheel loads) and the
+    yaw moment ``mz`` (each wheel's share of its force difference). Returns
+    :func:`~fourws_gym.physics.envelope.envelope_row`'s tuple."""
     fzf, fzr = axle_loads_row(pn, axm)
     fxf, fxr = longitudinal_split(pn, pn[L.P_M] * axm)
-    return envelope_row(
-        beta, r, vx, df, dr, mu, fzf, fzr, fxf, fxr, pn[L.P_CF], pn[L.P_CR], pn[L.P_A], pn[L.P_B],
-    )
+    capf, capr = axle_capacities_row(pn, fzf, fzr, fxf, fxr, aym, mz, math.cos(df), math.cos(dr), mu)
+    return envelope_row(beta, r, vx, df, dr, mu, capf, capr, pn[L.P_CF], pn[L.P_CR], pn[L.P_A], pn[L.P_B])
 
 
 # ---- the vehicle's columns of the info row (spec.INFO_NAMES) -------------------------------
@@ -314,7 +314,7 @@ def vehicle_info_row(
     b_o, r_o, v_o = observed_state(x, out, xh, pn, true_state)
     df = df_base + act[L.A_OVERLAY]
     dr = act[L.A_REAR]
-    e = estimated_envelope_row(b_o, r_o, v_o, df, dr, ecu[E_MU_OBS], ecu[E_AX], pn)
+    e = estimated_envelope_row(b_o, r_o, v_o, df, dr, ecu[E_MU_OBS], ecu[E_AX], ecu[E_AY], act[L.A_MZ], pn)
     info[I_BETA] = out[L.O_BETA]
     info[I_R] = x[L.X_R]
     info[I_VX] = x[L.X_VX]

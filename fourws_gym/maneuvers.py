@@ -33,6 +33,7 @@ import numpy as np
 from fourws_gym.config import check_range
 from fourws_gym.physics import layout as L
 from fourws_gym.physics._jit import jit
+from fourws_gym.physics.vehicle import COAST
 
 __all__ = [
     "FrictionProfile",
@@ -94,7 +95,8 @@ S_RAND_A = 34  # CoG shift toward the front axle [m]
 S_RAND_CF = 35  # front cornering stiffness factor
 S_RAND_CR = 36  # rear cornering stiffness factor
 S_X0 = 37  # initial global x [m] (path following starts before the path)
-NSC = 38
+S_COAST = 38  # throttle released from this time on [s] (1e9: never)
+NSC = 39
 
 NO_JUMP = 1.0e9
 MAX_STEERING_WHEEL = math.radians(720.0)
@@ -137,7 +139,12 @@ class SteeringProfile:
     def __post_init__(self) -> None:
         if self.kind not in range(8):
             raise ValueError(f"kind={self.kind!r} is not a steering profile code 0..7")
-        check_range("amplitude", self.amplitude, -MAX_STEERING_WHEEL, MAX_STEERING_WHEEL)
+        if not (math.isfinite(self.amplitude) and abs(self.amplitude) <= MAX_STEERING_WHEEL):
+            lim = math.degrees(MAX_STEERING_WHEEL)
+            raise ValueError(
+                f"steering-wheel amplitude {math.degrees(self.amplitude):.1f} deg is out of range; allowed: "
+                f"-{lim:.0f} deg <= amplitude <= {lim:.0f} deg"
+            )
         check_range("t0", self.t0, 0.0, 1.0e4)
         check_range("rate", self.rate, 0.0, 100.0)
         check_range("freq", self.freq, 0.0, 10.0)
@@ -157,7 +164,11 @@ class SteeringProfile:
                     raise ValueError(f"table[{i}]={v!r} must be finite")
             if self.kind == K_TABLE:
                 peak = max(abs(v) for v in self.table)
-                check_range("table (steering-wheel angle)", peak, 0.0, MAX_STEERING_WHEEL)
+                if peak > MAX_STEERING_WHEEL:
+                    raise ValueError(
+                        f"steering-wheel table reaches {math.degrees(peak):.1f} deg; allowed: at most "
+                        f"{math.degrees(MAX_STEERING_WHEEL):.0f} deg"
+                    )
         if self.kind == K_PATH:
             check_range("preview_time", self.preview_time, 0.05, 5.0)
         check_range("x0", self.x0, -1.0e4, 1.0e4)
@@ -227,8 +238,12 @@ def multisine(
 
 
 def _resample(t: np.ndarray, y: np.ndarray, dt: float, name: str) -> tuple[float, ...]:
-    t = np.asarray(t, dtype=float)
-    y = np.asarray(y, dtype=float)
+    check_range(f"{name}: dt", dt, 1.0e-4, 1.0)
+    try:
+        t = np.asarray(t, dtype=float)
+        y = np.asarray(y, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name}: t and values must be arrays of numbers: {exc}") from exc
     if t.ndim != 1 or y.shape != t.shape or t.size < 2:
         raise ValueError(f"{name}: t and values must be 1-D arrays of equal length >= 2")
     if not (np.all(np.isfinite(t)) and np.all(np.isfinite(y))):
@@ -237,6 +252,8 @@ def _resample(t: np.ndarray, y: np.ndarray, dt: float, name: str) -> tuple[float
         raise ValueError(f"{name}: t must be strictly increasing")
     if t[0] != 0.0:
         raise ValueError(f"{name}: t must start at 0, got {t[0]!r}")
+    if t[-1] / dt > 1.0e7:
+        raise ValueError(f"{name}: {t[-1]} s at dt={dt} s is more than 1e7 samples")
     grid = np.arange(0.0, t[-1] + 0.5 * dt, dt)
     return tuple(float(v) for v in np.interp(grid, t, y))
 
@@ -261,12 +278,23 @@ def table_steer_from_csv(path: str | Path, dt: float = 0.01) -> SteeringProfile:
         if "t_s" not in cols or "steering_wheel_deg" not in cols:
             raise ValueError(f"{path}: needs columns t_s and steering_wheel_deg, got {cols}")
         rows = list(reader)
-    try:
-        t = np.array([float(r["t_s"]) for r in rows])
-        y = np.array([float(r["steering_wheel_deg"]) for r in rows])
-    except ValueError as exc:
-        raise ValueError(f"{path}: non-numeric value: {exc}") from exc
+    t, y = (_csv_column(path, rows, c) for c in ("t_s", "steering_wheel_deg"))
     return table_steer(t, y, dt)
+
+
+def _csv_column(path: Path, rows: list[dict[str, str | None]], col: str) -> np.ndarray:
+    """Column ``col`` of CSV rows as floats; ``ValueError`` naming the file, the line and the
+    field for a missing or non-numeric value."""
+    out = np.empty(len(rows))
+    for k, r in enumerate(rows):
+        v = r.get(col)
+        if v is None or v.strip() == "":
+            raise ValueError(f"{path}: line {k + 2}: field {col!r} is missing")
+        try:
+            out[k] = float(v)
+        except ValueError:
+            raise ValueError(f"{path}: line {k + 2}: {col}={v!r} is not a number") from None
+    return out
 
 
 def path_following(
@@ -326,6 +354,9 @@ class SpeedProfile:
     :param accel: target acceleration inside [t_start, t_end) [m/s^2]
     :param t_start: start of the acceleration window [s]
     :param t_end: end of the acceleration window [s]
+    :param coast_from: the driver releases the throttle at this time [s] and coasts from then
+        on (no drive or brake force), as FMVSS 126 and the NHTSA fishhook prescribe at the
+        beginning of steer; default: never
     :param table: optional target speed samples [m/s] at spacing ``table_dt`` (overrides)
     :param table_dt: [s]
     """
@@ -336,9 +367,11 @@ class SpeedProfile:
     t_end: float = 0.0
     table: tuple[float, ...] = ()
     table_dt: float = 0.0
+    coast_from: float = NO_JUMP
 
     def __post_init__(self) -> None:
         check_range("speed", self.speed, 3.0, 70.0)
+        check_range("coast_from", self.coast_from, 0.0, NO_JUMP)
         check_range("accel", self.accel, -10.0, 10.0)
         check_range("t_start", self.t_start, 0.0, 1.0e4)
         check_range("t_end", self.t_end, self.t_start, 1.0e4)
@@ -348,9 +381,13 @@ class SpeedProfile:
             check_range(f"table[{i}] (speed)", v, 3.0, 70.0)
 
     @classmethod
-    def from_kmh(cls, speed_kmh: float, accel: float = 0.0, t_start: float = 0.0, t_end: float = 0.0) -> SpeedProfile:
-        """Constant speed in km/h, optional acceleration window [m/s^2, s]."""
-        return cls(speed_kmh / 3.6, accel, t_start, t_end)
+    def from_kmh(
+        cls, speed_kmh: float, accel: float = 0.0, t_start: float = 0.0, t_end: float = 0.0,
+        coast_from: float = NO_JUMP,
+    ) -> SpeedProfile:
+        """Constant speed in km/h, optional acceleration window [m/s^2, s] and throttle
+        release (``coast_from`` [s])."""
+        return cls(check_range("speed_kmh", speed_kmh, 10.8, 252.0) / 3.6, accel, t_start, t_end, coast_from=coast_from)
 
     @classmethod
     def from_series(cls, t_s: np.ndarray, speed_kmh: np.ndarray, dt: float = 0.01) -> SpeedProfile:
@@ -451,6 +488,7 @@ class Maneuver:
         s[S_AX] = sp.accel
         s[S_AX_T0] = sp.t_start
         s[S_AX_T1] = sp.t_end
+        s[S_COAST] = sp.coast_from
         s[S_MU0] = fr.mu
         s[S_MU1] = fr.mu if fr.mu_after is None else fr.mu_after
         s[S_MU_T] = fr.t_jump
@@ -543,7 +581,10 @@ def steering_wheel_at(s: np.ndarray, tab: np.ndarray, t: float) -> float:
 
 @jit
 def speed_at(s: np.ndarray, tab: np.ndarray, t: float) -> tuple[float, float]:
-    """(target speed [m/s], target acceleration [m/s^2]) at time ``t``."""
+    """(target speed [m/s], target acceleration [m/s^2]) at time ``t``; (COAST, 0) once the
+    throttle is released (``physics.vehicle.COAST``: no longitudinal force)."""
+    if t >= s[S_COAST]:
+        return COAST, 0.0
     if s[S_TAB_SPEED] > 0.5:
         dt = s[S_TAB_DT]
         n = int(s[S_TAB_LEN])

@@ -154,7 +154,10 @@ def make_scenario(name: str, vehicle: VehicleParams) -> M.Maneuver:
         raise ValueError(
             f"scenario={name!r} is not known; valid: {['random', *sorted(SCENARIOS)]}"
         )
-    return SCENARIOS[name](vehicle)
+    try:
+        return SCENARIOS[name](vehicle)
+    except ValueError as exc:
+        raise ValueError(f"scenario {name!r} cannot be built for vehicle {vehicle.name!r}: {exc}") from exc
 
 
 _SERIES_KEYS = {"t_s", "steering_wheel_deg", "speed_kmh", "mu", "duration"}

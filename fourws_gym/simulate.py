@@ -14,6 +14,7 @@ Example::
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, fields
 
@@ -26,7 +27,9 @@ from fourws_gym.physics._jit import jit
 from fourws_gym.physics.envelope import envelope_row
 from fourws_gym.physics.vehicle import outputs_row, plant_step_row
 
-__all__ = ["Trajectory", "simulate"]
+__all__ = ["SPIN_BETA", "Trajectory", "simulate"]
+
+SPIN_BETA = math.radians(15.0)  # spin-out sideslip, as the envs' default spin_beta_limit [rad]
 
 # controller(t [s], state dict) -> (front overlay [rad], rear steer [rad], yaw moment [N m])
 Controller = Callable[[float, dict[str, float]], tuple[float, float, float]]
@@ -81,8 +84,7 @@ def _record(
     df = dfd + act[L.A_OVERLAY]
     e = envelope_row(
         out[L.O_BETA], x[L.X_R], max(x[L.X_VX], p[L.P_VMIN]), df, act[L.A_REAR], mu,
-        out[L.O_FZF], out[L.O_FZR], out[L.O_FXF], out[L.O_FXR], p[L.P_CF], p[L.P_CR],
-        p[L.P_A], p[L.P_B],
+        out[L.O_CAPF], out[L.O_CAPR], p[L.P_CF], p[L.P_CR], p[L.P_A], p[L.P_B],
     )
     vals = (
         t, out[L.O_BETA], x[L.X_R], x[L.X_VX], out[L.O_AY], df, act[L.A_REAR], dfd, out[L.O_MZ],
@@ -99,7 +101,7 @@ def simulate(
     controller: Controller | None = None,
     dt: float = 0.01,
     n_substeps: int = 1,
-    stop_beta: float | None = None,
+    stop_beta: float | None = SPIN_BETA,
 ) -> Trajectory:
     """Simulate the true plant through ``maneuver``.
 
@@ -112,8 +114,11 @@ def simulate(
         yaw moment [N m]); ``None``: passive front-wheel steering
     :param dt: control step [s]
     :param n_substeps: RK4 substeps per control step
-    :param stop_beta: stop early when |beta| exceeds this [rad] (spin-out), default never;
-        the simulation always stops when v_x falls below the model's ``min_speed``
+    :param stop_beta: stop early when |beta| exceeds this [rad] (spin-out), default 15 deg
+        like the envs (the small-angle kinematics of the model are not meant for a spinning
+        car; ``None`` runs on: the tires keep opposing the slip past 90 deg, so a spin only
+        dissipates energy); the simulation always stops when v_x falls below the model's
+        ``min_speed``
     :return: the time histories (shorter than the maneuver if it stopped early)
     """
     veh = load_vehicle(vehicle)

@@ -183,12 +183,14 @@ def test_ekf_model_equals_plant(sedan: VehicleParams) -> None:
     dx, out = V.derivatives(state, {"delta_f": df, "mu": mu, "v_target": vt}, sedan, act)
     u = np.column_stack([df, dr, np.zeros(n), out[:, L.O_AX]])
     m = ekf_jacobians(np.column_stack([beta, r, vx]), u, mu, sedan)
-    # where a tire cannot deliver the demanded a_x the plant's loads follow the demand while
+    # where a tire cannot deliver the demanded a_x (or the traction control caps the drive
+    # force at half the driven axle's friction) the plant's loads follow the demand while
     # the filter's follow the measured a_x: compare only where the demand was delivered
+    share = V.TRACTION_SHARE - 1e-3
     ok = (np.abs(out[:, L.O_FXF]) < 0.99 * mu * out[:, L.O_FZF]) & (
         np.abs(out[:, L.O_FXR]) < 0.99 * mu * out[:, L.O_FZR]
-    )
-    assert ok.sum() >= 40
+    ) & (out[:, L.O_FXF] < share * mu * out[:, L.O_FZF]) & (out[:, L.O_FXR] < share * mu * out[:, L.O_FZR])
+    assert ok.sum() >= 30
     beta_dot = dx[:, 1] / vx
     np.testing.assert_allclose(m["f"][ok, 0], beta_dot[ok], rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(m["f"][ok, 1], dx[ok, 2], rtol=1e-9, atol=1e-12)

@@ -358,3 +358,39 @@ def test_envelope_rejects_nonpositive_speed_and_friction(case: dict[str, float])
         E.saturation_angles(8000.0, 7000.0, 0.0, 1e5, 1e5)
     with pytest.raises(ValueError, match=r"\bfzf\b"):
         E.saturation_angles(math.nan, 7000.0, 1.0, 1e5, 1e5)
+
+
+# --------------------------------------------------------------------------------------
+# the yaw moment's per-wheel longitudinal forces shrink the saturation angles
+
+
+def test_yaw_moment_per_wheel_forces_shrink_the_axle_capacity() -> None:
+    """4WDEV (two-track): at full yaw moment the left/right drive-force difference reduces
+    each axle's lateral capacity sum(mu F_z kappa) and so alpha_sat; the plant's capacity from
+    its actual wheel forces equals the ECU's formula (common.axle_capacities_row) fed with the
+    same axle forces, lateral acceleration v_x r and yaw moment (with brush tires, which
+    deliver each wheel's demanded F_x exactly; UniTire's combined slip delivers a little
+    less, so there the ECU's capacity is up to a few % conservative)."""
+    import fourws_gym as fw
+    from fourws_gym.physics import layout as L
+    from fourws_gym.physics import vehicle as V
+    from fourws_gym.physics.common import alpha_sat_capacity, axle_capacities_row
+
+    veh = fw.load_vehicle("4wdev").with_changes(tire={"model": "brush"})
+    p = veh.to_array()
+    n = 40
+    rng = np.random.default_rng(3)
+    vx = rng.uniform(12.0, 30.0, n)
+    r = rng.uniform(-4.0, 4.0, n) / vx  # |v_x r| <= 4 m/s^2: no wheel is lifted to its floor
+    state = np.column_stack([vx, rng.uniform(-0.02, 0.02, n) * vx, r, np.zeros((n, 3))])
+    sats = {}
+    for mz in (0.0, veh.actuators.yaw_moment_max):
+        act = np.column_stack([np.zeros(n), np.zeros(n), np.full(n, mz)])
+        _, out = V.derivatives(state, {"delta_f": 0.01, "mu": 0.8}, veh, act)
+        for i in range(n):
+            ecu = axle_capacities_row(p, out[i, L.O_FZF], out[i, L.O_FZR], out[i, L.O_FXF], out[i, L.O_FXR],
+                                      vx[i] * r[i], mz, math.cos(0.01), 1.0, 0.8)
+            np.testing.assert_allclose(ecu, (out[i, L.O_CAPF], out[i, L.O_CAPR]), rtol=1e-9)
+        sats[mz] = alpha_sat_capacity.py_func(out[:, L.O_CAPF], veh.tire.cornering_stiffness_front)
+    shrink = 1.0 - sats[veh.actuators.yaw_moment_max] / sats[0.0]
+    assert np.all(shrink > 0.0) and np.median(shrink) > 0.01

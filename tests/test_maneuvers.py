@@ -156,7 +156,7 @@ def test_csv_errors(tmp_path: Path) -> None:
         M.table_steer_from_csv(bad_cols)
     bad_val = tmp_path / "val.csv"
     bad_val.write_text("t_s,steering_wheel_deg\n0,1\n1,abc\n")
-    with pytest.raises(ValueError, match="non-numeric"):
+    with pytest.raises(ValueError, match=r"line 3: steering_wheel_deg='abc' is not a number"):
         M.table_steer_from_csv(bad_val)
     with pytest.raises(ValueError, match="increasing"):
         M.table_steer(np.array([0.0, 1.0, 1.0]), np.array([0.0, 1.0, 2.0]))

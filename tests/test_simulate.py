@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from fourws_gym import maneuvers as M
-from fourws_gym.params import VehicleParams
+from fourws_gym.params import VehicleParams, load_vehicle
 from fourws_gym.physics import envelope as E
 from fourws_gym.physics import layout as L
 from fourws_gym.physics import vehicle as V
@@ -202,3 +202,52 @@ def test_simulate_bad_arguments(sedan: VehicleParams) -> None:
     with pytest.raises(ValueError, match="vehicle"):
         simulate("bus", man)
     assert isinstance(simulate("sedan", man), Trajectory)
+
+
+# --------------------------------------------------------------------------------------
+# past the limit: a coasting spin only dissipates energy; simulate stops at spin-out
+
+
+def _kinetic_energy(tr: object, veh: object) -> np.ndarray:
+    vy = tr.beta * np.maximum(tr.vx, veh.min_speed)  # type: ignore[attr-defined]
+    return 0.5 * veh.mass * (tr.vx**2 + vy**2) + 0.5 * veh.yaw_inertia * tr.r**2  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize("name", ["sedan", "4wdev"])
+@pytest.mark.parametrize("mu", [0.3, 1.0])
+def test_a_coasting_spin_gains_no_energy(name: str, mu: float) -> None:
+    """270 deg sine with dwell at 100 km/h, throttle released at the start of steer, no spin
+    stop: the car spins (|beta| past 90 deg) and its kinetic energy never exceeds its start
+    by more than 0.1 % (the model drops the steer drag F_y sin(delta), worth a few 100 J);
+    the sign error of tan(alpha) past 90 deg used to feed it +15 %."""
+    veh = load_vehicle(name)
+    man = M.Maneuver(
+        M.sine_with_dwell(270.0, 0.7, 0.5, t0=0.5), M.SpeedProfile.from_kmh(100.0, coast_from=0.5),
+        M.FrictionProfile(mu), 8.0,
+    )
+    tr = simulate(veh, man, stop_beta=None)
+    assert np.degrees(np.max(np.abs(tr.beta))) > 90.0
+    ke = _kinetic_energy(tr, veh)
+    assert ke.max() <= 1.001 * ke[0]
+    assert ke[-1] < 0.9 * ke[0]  # and it dissipates (the run ends once v_x < min_speed)
+
+
+def test_simulate_stops_at_spin_out_by_default() -> None:
+    veh = load_vehicle("sedan")
+    man = M.Maneuver(
+        M.sine_with_dwell(270.0, 0.7, 0.5, t0=0.5), M.SpeedProfile.from_kmh(100.0), M.FrictionProfile(0.3), 8.0
+    )
+    tr = simulate(veh, man)
+    assert len(tr.t) < 801 and abs(tr.beta[-1]) > math.radians(15.0) >= np.max(np.abs(tr.beta[:-1]))
+
+
+def test_coasting_has_no_longitudinal_force() -> None:
+    veh = load_vehicle("sedan")
+    man = M.Maneuver(
+        M.step_steer(30.0, t0=0.5), M.SpeedProfile.from_kmh(80.0, coast_from=1.0), M.FrictionProfile(1.0), 3.0
+    )
+    tr = simulate(veh, man)
+    after = tr.t > 1.0
+    # no drive or brake force: the axle loads are the static ones (no longitudinal transfer)
+    np.testing.assert_allclose(tr.Fzf[after], veh.static_load_front, rtol=1e-12)
+    assert tr.vx[-1] < tr.vx[np.searchsorted(tr.t, 1.0)]  # cornering slows the coasting car

@@ -401,3 +401,29 @@ def test_unitire_rejects_non_finite(kwargs: dict[str, float], name: str) -> None
 def test_tires_reject_out_of_range(call, name: str) -> None:  # type: ignore[no-untyped-def]
     with pytest.raises(ValueError, match=rf"\b{name}\b"):
         call()
+
+
+# --------------------------------------------------------------------------------------
+# past the limit: a sliding tire past 90 deg keeps opposing the slip
+
+
+@pytest.mark.parametrize("alpha_deg", [60.0, 89.0, 90.0, 91.0, 120.0, 179.0, 200.0, 400.0])
+def test_brush_force_opposes_the_slip_at_any_slip_angle(alpha_deg: float) -> None:
+    """Beyond alpha_sat the brush tire slides: |F_y| = mu F_z kappa and F_y has the sign of
+    -alpha (small-angle kinematics: alpha is the lateral slip ratio, its sign the direction
+    of the slip velocity); tan(alpha) would flip the sign past 90 deg."""
+    fz, mu, c = 4000.0, 0.8, 7.0e4
+    for sign in (1.0, -1.0):
+        a = sign * math.radians(alpha_deg)
+        f = float(T.brush_lateral_force(a, fz, mu, c))
+        assert f == pytest.approx(-sign * mu * fz, rel=1e-12)
+        assert float(T.brush_lateral_force_derivative(a, fz, mu, c)) == 0.0
+
+
+@pytest.mark.parametrize("alpha_deg", [60.0, 89.9, 90.0, 95.0, 150.0, 270.0])
+def test_unitire_force_opposes_the_slip_at_any_slip_angle(alpha_deg: float) -> None:
+    fz, mu = 2500.0, 0.5
+    for sign in (1.0, -1.0):
+        fx, fy = T.unitire_forces(0.0, sign * math.radians(alpha_deg), fz, mu, 5.0e4, 7.0e4, 0.0)
+        assert -sign * float(fy) > 0.99 * mu * fz  # saturated, against the slip
+        assert float(np.hypot(fx, fy)) <= mu * fz * (1.0 + 1e-12)

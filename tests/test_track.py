@@ -505,7 +505,8 @@ def test_ekf_and_estimated_envelope_get_the_nominal_vehicle_and_the_given_fricti
     # the estimated envelope: observed state, applied steer, given friction, measured a_x, pn
     for i in infos[1::10]:
         e = V.estimated_envelope_row(i["beta_hat"], i["yaw_rate_hat"], i["vx_hat"],
-                                     i["delta_f"], i["delta_r"], 0.6, i["ax_measured"], pn)
+                                     i["delta_f"], i["delta_r"], 0.6, i["ax_measured"],
+                                     i["ay_measured"], i["yaw_moment"], pn)
         got = (i["front_utilization_hat"], i["rear_utilization_hat"],
                i["yaw_utilization_hat"], i["envelope_margin_hat"])
         np.testing.assert_allclose(got, e[:4], rtol=0, atol=1e-12)

@@ -571,3 +571,15 @@ def test_two_track_axle_force_bounded_in_a_spin(fourwdev: VehicleParams) -> None
     x = np.array([20.0, 0.0, 1.5, 0.0, 0.0, 0.0])
     _, out = V.derivatives(x, {"delta_f": 0.1, "mu": 1.0}, fourwdev)
     assert abs(out[0, L.O_FYR]) <= 1.0 * out[0, L.O_FZR] * (1 + 1e-9)
+
+
+def test_traction_control_caps_the_drive_force_of_the_driven_axle() -> None:
+    """The rear-drive sedan asked to accelerate hard in a turn: the rear axle's drive force
+    stays at TRACTION_SHARE mu F_zr, so its friction reduction kappa stays >= 0.86."""
+    sedan = load_vehicle("sedan")
+    state = np.array([[20.0, 0.0, 0.3, 0.0, 0.0, 0.0]])
+    _, out = V.derivatives(state, {"delta_f": 0.02, "mu": 0.6, "v_target": 40.0}, sedan)
+    fxr, fzr = out[0, L.O_FXR], out[0, L.O_FZR]
+    assert fxr == pytest.approx(V.TRACTION_SHARE * 0.6 * fzr, rel=1e-9)
+    assert math.sqrt(1.0 - (fxr / (0.6 * fzr)) ** 2) > 0.86
+    assert out[0, L.O_FXF] == 0.0  # rear drive

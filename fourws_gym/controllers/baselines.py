@@ -125,7 +125,10 @@ def critical_speeds(vehicle: VehicleParams, threshold: float = 0.05) -> tuple[fl
         vehicle.cg_to_front_axle, vehicle.cg_to_rear_axle, vehicle.mass, vehicle.wheelbase
     )
     cf, cr = vehicle.tire.cornering_stiffness_front, vehicle.tire.cornering_stiffness_rear
-    v_low = math.sqrt(l * (b - threshold * a) / (m * (a / cr + threshold * b / cf)))
+    # k(0) = -b / a: a car whose CoG sits so far back that b < threshold a never needs
+    # counter-phase steer (v_low = 0)
+    num = b - threshold * a
+    v_low = math.sqrt(l * num / (m * (a / cr + threshold * b / cf))) if num > 0 else 0.0
     den = a / cr - threshold * b / cf
     v_high = math.sqrt(l * (b + threshold * a) / (m * den)) if den > 0 else math.inf
     return v_low, v_high

@@ -45,8 +45,8 @@ def check_action(action: Any, n_actions: int, batch: int | None, clip: bool = Tr
     if a.shape != want:
         raise ValueError(f"action has shape {a.shape}, expected {want}")
     if not np.isfinite(a).all():
-        bad = tuple(np.argwhere(~np.isfinite(a))[0])
-        raise ValueError(f"action contains NaN or inf at index {bad}: {a[bad]!r}")
+        bad = tuple(int(k) for k in np.argwhere(~np.isfinite(a))[0])
+        raise ValueError(f"action contains NaN or inf at index {bad}: {float(a[bad])!r}")
     return np.clip(a, -1.0, 1.0)
 
 

@@ -9,8 +9,12 @@ delegate here.
 * axle loads with longitudinal load transfer and a floor (seed 000 §3):
   F_zf = m (g b - a_x h) / l, F_zr = m (g a + a_x h) / l, each kept above
   :data:`LOAD_FLOOR` x its static value;
-* the brush tire's saturation slip angle of an axle (seed 000 §3):
-  alpha_sat = arctan(3 mu F_z kappa / C), kappa = sqrt(1 - (F_x / (mu F_z))^2);
+* the friction reduction kappa = sqrt(1 - (F_x / (mu F_z))^2) of a tire carrying F_x, its
+  lateral capacity mu F_z kappa, and an axle's (the sum over its wheels: two-track loads with
+  lateral load transfer, each wheel's share of the drive force and of the yaw moment's
+  left/right force difference D = 2 M_z / (d (cos delta_f + cos delta_r)));
+* the brush saturation slip angle of an axle (seed 000 §3): alpha_sat = arctan(3 cap / C)
+  with cap its lateral capacity (single axle: arctan(3 mu F_z kappa / C));
 * the understeer gradient of the linear single-track model:
   K = m / l^2 (b / C_f - a / C_r) [s^2/m^2], r_ss = v delta / (l (1 + K v^2));
 * the rate of the fastest body mode and the internal steps an explicit integrator needs:
@@ -41,15 +45,21 @@ __all__ = [
     "MAX_INTERNAL_STEPS",
     "alpha_sat_array",
     "alpha_sat_axle",
+    "alpha_sat_capacity",
+    "axle_capacities_row",
     "axle_loads",
     "axle_loads_array",
     "axle_loads_row",
     "fastest_mode_rate",
     "fastest_mode_rate_row",
+    "friction_reduction",
     "internal_steps",
+    "lateral_capacity",
     "longitudinal_split",
     "understeer_gradient",
     "understeer_gradient_row",
+    "wheel_loads",
+    "yaw_force_difference",
 ]
 
 GRAVITY = 9.81  # [m/s^2]
@@ -89,13 +99,72 @@ def longitudinal_split(p: np.ndarray, fx: float) -> tuple[float, float]:
 
 
 @jit(inline="always")
+def friction_reduction(fx: float, fz: float, mu: float) -> float:
+    """kappa = sqrt(1 - (F_x / (mu F_z))^2) of a tire carrying the longitudinal force ``fx``
+    [N] at load ``fz`` [N] (|F_x| / (mu F_z) capped at :data:`KAPPA_MIN_RATIO`)."""
+    q = np.minimum(np.abs(fx) / np.maximum(mu * fz, 1.0e-300), KAPPA_MIN_RATIO)
+    return np.sqrt(1.0 - q * q)
+
+
+@jit(inline="always")
+def lateral_capacity(fz: float, fx: float, mu: float) -> float:
+    """mu F_z kappa [N]: the lateral force a tire (or an axle) can still give while carrying
+    ``fx``."""
+    return mu * fz * friction_reduction(fx, fz, mu)
+
+
+@jit(inline="always")
+def alpha_sat_capacity(capacity: float, c: float) -> float:
+    """Brush saturation slip angle [rad] of an axle of lateral capacity ``capacity`` [N] and
+    cornering stiffness ``c`` [N/rad]: arctan(3 capacity / C), at least 1e-6."""
+    return np.maximum(np.arctan(3.0 * capacity / c), 1.0e-6)
+
+
+@jit(inline="always")
 def alpha_sat_axle(fz: float, fx: float, mu: float, c: float) -> float:
     """Brush saturation slip angle [rad] of an axle: arctan(3 mu F_z kappa / C), kappa from its
-    longitudinal force ``fx`` [N] (|F_x| / (mu F_z) capped at :data:`KAPPA_MIN_RATIO`); at
-    least 1e-6 rad."""
-    fmax = mu * fz
-    q = np.minimum(np.abs(fx) / np.maximum(fmax, 1.0e-300), KAPPA_MIN_RATIO)
-    return np.maximum(np.arctan(3.0 * fmax * np.sqrt(1.0 - q * q) / c), 1.0e-6)
+    longitudinal force ``fx`` [N]; at least 1e-6 rad."""
+    return alpha_sat_capacity(lateral_capacity(fz, fx, mu), c)
+
+
+@jit(inline="always")
+def wheel_loads(p: np.ndarray, fzf: float, fzr: float, ay: float) -> tuple[float, float, float, float]:
+    """(F_z,fl, F_z,fr, F_z,rl, F_z,rr) [N] of a two-track vehicle: the axle loads split with
+    the lateral load transfer m a_y h / d (shared by ``roll_stiffness_front_share``), which can
+    lift at most 95 % of a wheel's share, so each axle's wheel loads add up to its load."""
+    dfz = p[L.P_M] * ay * p[L.P_H] / p[L.P_TRACK]
+    wf = 0.5 * fzf
+    wr = 0.5 * fzr
+    lim_f = (1.0 - LOAD_FLOOR) * wf
+    lim_r = (1.0 - LOAD_FLOOR) * wr
+    dfzf = min(max(p[L.P_ROLLF] * dfz, -lim_f), lim_f)
+    dfzr = min(max((1.0 - p[L.P_ROLLF]) * dfz, -lim_r), lim_r)
+    return wf - dfzf, wf + dfzf, wr - dfzr, wr + dfzr
+
+
+@jit(inline="always")
+def yaw_force_difference(mz: float, track: float, cdf: float, cdr: float) -> float:
+    """Right-minus-left drive-force difference D [N] on each axle that makes the yaw moment
+    ``mz`` [N m] (seed 001 eq. 8): D = 2 M_z / (d (cos delta_f + cos delta_r))."""
+    return 2.0 * mz / (track * (cdf + cdr))
+
+
+@jit(inline="always")
+def axle_capacities_row(
+    p: np.ndarray, fzf: float, fzr: float, fxf: float, fxr: float, ay: float, mz: float,
+    cdf: float, cdr: float, mu: float,
+) -> tuple[float, float]:
+    """Lateral capacities (front, rear) [N] of the axles of the vehicle in row ``p``: single
+    track, mu F_z kappa of each axle; two track, the sum over its wheels, each with its load
+    (:func:`wheel_loads` at lateral acceleration ``ay``), half the axle's longitudinal force
+    and half the yaw moment's force difference (:func:`yaw_force_difference`)."""
+    if int(p[L.P_MODEL]) == L.MODEL_SINGLE_TRACK:
+        return lateral_capacity(fzf, fxf, mu), lateral_capacity(fzr, fxr, mu)
+    fzfl, fzfr, fzrl, fzrr = wheel_loads(p, fzf, fzr, ay)
+    half = 0.5 * yaw_force_difference(mz, p[L.P_TRACK], cdf, cdr)
+    capf = lateral_capacity(fzfl, 0.5 * fxf - half, mu) + lateral_capacity(fzfr, 0.5 * fxf + half, mu)
+    capr = lateral_capacity(fzrl, 0.5 * fxr - half, mu) + lateral_capacity(fzrr, 0.5 * fxr + half, mu)
+    return capf, capr
 
 
 @jit(inline="always")

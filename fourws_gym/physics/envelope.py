@@ -10,7 +10,9 @@ Lines (beta as a function of r)::
     S_c = { -r_max <= r <= r_max,  max(L4, L5) <= beta <= min(L3, L6) }
 
 with alpha_sat = arctan(3 mu F_z kappa / C) per axle (brush model, axle loads and
-longitudinal forces). Since beta <= L3 is alpha_f <= alpha_f,sat (and so on), S_c is exactly
+longitudinal forces; for a two-track vehicle mu F_z kappa is the sum over the axle's
+wheels, so the left/right force difference of an active yaw moment shrinks it). Since
+beta <= L3 is alpha_f <= alpha_f,sat (and so on), S_c is exactly
 {|alpha_f| <= alpha_f,sat, |alpha_r| <= alpha_r,sat, |r| <= r_max}, which gives a signed,
 normalized margin::
 
@@ -32,7 +34,7 @@ import math
 import numpy as np
 
 from fourws_gym.physics._jit import jit
-from fourws_gym.physics.common import GRAVITY, alpha_sat_array, alpha_sat_axle
+from fourws_gym.physics.common import GRAVITY, alpha_sat_array, alpha_sat_capacity
 
 __all__ = [
     "envelope_lines",
@@ -51,23 +53,23 @@ def envelope_row(
     df: float,
     dr: float,
     mu: float,
-    fzf: float,
-    fzr: float,
-    fxf: float,
-    fxr: float,
+    capf: float,
+    capr: float,
     cf: float,
     cr: float,
     a: float,
     b: float,
 ) -> tuple[float, float, float, float, float, float, float, float]:
-    """Envelope quantities of one state.
+    """Envelope quantities of one state, with the axles' lateral capacities ``capf``,
+    ``capr`` [N] (mu F_z kappa summed over each axle's wheels,
+    :func:`~fourws_gym.physics.common.axle_capacities_row`): alpha_sat = arctan(3 cap / C).
 
     :return: (u_f, u_r, u_yaw, margin_4ws, margin_fws, alpha_f,sat, alpha_r,sat, r_max) where
         u_f = alpha_f / alpha_f,sat, u_r = alpha_r / alpha_r,sat, u_yaw = r / r_max (signed
         utilizations, |u| <= 1 inside)
     """
-    afs = alpha_sat_axle(fzf, fxf, mu, cf)
-    ars = alpha_sat_axle(fzr, fxr, mu, cr)
+    afs = alpha_sat_capacity(capf, cf)
+    ars = alpha_sat_capacity(capr, cr)
     rmax = mu * GRAVITY / vx
     af = beta + a * r / vx - df
     ar = beta - b * r / vx - dr

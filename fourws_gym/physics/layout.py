@@ -71,4 +71,6 @@ O_FXF = 8  # front axle longitudinal force [N]
 O_FXR = 9  # rear axle longitudinal force [N]
 O_MZ = 10  # yaw moment acting on the body from the actuator (M_z or M_D) [N m]
 O_BETA = 11  # sideslip angle v_y / v_x [rad]
-NO = 12
+O_CAPF = 12  # front axle lateral capacity, sum of mu F_z kappa over its wheels [N]
+O_CAPR = 13  # rear axle lateral capacity [N]
+NO = 14

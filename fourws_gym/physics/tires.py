@@ -30,6 +30,7 @@ from fourws_gym.physics._jit import jit
 # |F_x| / (mu F_z) is capped at KAPPA_MIN_RATIO: the tire cannot transmit more longitudinal
 # force than friction allows, and kappa stays >= sqrt(1 - 0.995^2) ~= 0.0999.
 from fourws_gym.physics.common import KAPPA_MIN_RATIO
+from fourws_gym.physics.common import friction_reduction as _kappa
 
 __all__ = [
     "KAPPA_MIN_RATIO",
@@ -44,26 +45,28 @@ __all__ = [
 
 # below this available friction force [N] a tire transmits nothing (avoids 0/0 and underflow)
 _TINY_FORCE = 1.0e-9
+_HALF_PI = 0.5 * math.pi
+_ALPHA_TAN_MAX = _HALF_PI - 1.0e-3  # tan = 1000: deep in saturation for any stiffness
 
 
 @jit(inline="always")
 def friction_reduction_scalar(fx: float, fz: float, mu: float) -> float:
-    """kappa = sqrt(1 - (F_x/(mu F_z))^2) with |F_x| capped at 0.995 mu F_z."""
-    fmax = mu * fz
-    if fmax <= 0.0:
+    """kappa = sqrt(1 - (F_x/(mu F_z))^2) with |F_x| capped at 0.995 mu F_z (0 without load):
+    :func:`fourws_gym.physics.common.friction_reduction`."""
+    if mu * fz <= 0.0:
         return 0.0
-    q = abs(fx) / fmax
-    if q > KAPPA_MIN_RATIO:
-        q = KAPPA_MIN_RATIO
-    return math.sqrt(1.0 - q * q)
+    return _kappa(fx, fz, mu)
 
 
 @jit(inline="always")
 def brush_fy_scalar(alpha: float, fz: float, mu: float, c: float, kappa: float) -> float:
-    """Brush (Fiala) lateral force [N] for available friction mu F_z kappa."""
+    """Brush (Fiala) lateral force [N] for available friction mu F_z kappa; a tire sliding
+    past |alpha| = 90 deg keeps its saturated force against the slip (no sign change)."""
     d = mu * fz * kappa
     if d <= _TINY_FORCE:
         return 0.0
+    if abs(alpha) >= _HALF_PI:
+        return -d if alpha > 0.0 else d
     z = math.tan(alpha)
     zs = 3.0 * d / c
     if z >= zs:
@@ -78,7 +81,7 @@ def brush_fy_scalar(alpha: float, fz: float, mu: float, c: float, kappa: float) 
 def brush_dfy_scalar(alpha: float, fz: float, mu: float, c: float, kappa: float) -> float:
     """d F_y / d alpha of the brush model [N/rad] (-C at zero slip, 0 when sliding)."""
     d = mu * fz * kappa
-    if d <= _TINY_FORCE:
+    if d <= _TINY_FORCE or abs(alpha) >= _HALF_PI:
         return 0.0
     z = math.tan(alpha)
     zs = 3.0 * d / c
@@ -97,6 +100,8 @@ def brush_fy_dfy_scalar(
     d = mu * fz * kappa
     if d <= _TINY_FORCE:
         return 0.0, 0.0
+    if abs(alpha) >= _HALF_PI:
+        return (-d if alpha > 0.0 else d), 0.0
     z = math.tan(alpha)
     zs = 3.0 * d / c
     if z >= zs:
@@ -134,7 +139,10 @@ def unitire_scalar(
     fmax = mu * fz
     if fmax <= _TINY_FORCE:
         return 0.0, 0.0
-    sy = (1.0 + sx) * math.tan(alpha)
+    # |alpha| is kept below 90 deg for tan: past it the tire slides fully saturated, the
+    # force keeps opposing the slip instead of changing sign with tan
+    ac = min(max(alpha, -_ALPHA_TAN_MAX), _ALPHA_TAN_MAX)
+    sy = (1.0 + sx) * math.tan(ac)
     phix = kx * sx / fmax
     phiy = ky * sy / fmax
     phi = math.sqrt(phix * phix + phiy * phiy)

@@ -13,11 +13,15 @@ Loads (seed 000 §3): F_zf = m (g b - a_x h) / l, F_zr = m (g a + a_x h) / l, ea
 of its static value. The longitudinal acceleration demand comes from a speed controller that
 tracks the target speed of the maneuver, a_x,dem = a_profile + K_v (v_target - v_x) - r v_y,
 limited to +-0.8 mu g (a driver does not floor it or lock the brakes in a spin); it is split
-between the axles by ``drive_split_front`` (driving) or ``brake_split_front`` (braking) and
-limited by the tires (brush: |F_x|
+between the axles by ``drive_split_front`` (driving) or ``brake_split_front`` (braking); a
+traction control keeps each driven axle's drive force below ``TRACTION_SHARE`` = 0.5 of its
+mu F_z (its lateral capacity stays >= 87 %: the throttle never spins up a sliding driven axle,
+where the bare demand would take kappa down to 0.1); and it is limited by the tires (brush: |F_x|
 <= 0.995 mu F_z; UniTire: the wheel slip that gives the demand in pure slip, after which the
-combined-slip model gives the forces the tire really delivers). Steer drag (F_y sin delta)
-and aerodynamic drag are not modelled: the speed controller would absorb them.
+combined-slip model gives the forces the tire really delivers). A target speed below zero
+means the throttle is released (coasting, as FMVSS 126 and the NHTSA fishhook run): no
+longitudinal force. Steer drag (F_y sin delta) and aerodynamic drag are not modelled: the
+speed controller would absorb them.
 
 single_track: one tire per axle; the active yaw moment M_z acts directly on the body.
 two_track: four wheels; lateral load transfer m (v_x r) h / d split by
@@ -55,11 +59,13 @@ from fourws_gym.physics._jit import jit
 from fourws_gym.physics.common import (
     GRAVITY,
     KAPPA_MIN_RATIO,
-    LOAD_FLOOR,
     axle_loads_row,
     fastest_mode_rate_row,
     internal_steps,
+    lateral_capacity,
     longitudinal_split,
+    wheel_loads,
+    yaw_force_difference,
 )
 from fourws_gym.physics.tires import (
     brush_fy_scalar,
@@ -69,8 +75,10 @@ from fourws_gym.physics.tires import (
 )
 
 __all__ = [
+    "COAST",
     "GRAVITY",
     "SPEED_GAIN",
+    "TRACTION_SHARE",
     "derivatives",
     "plant_outputs",
     "step",
@@ -78,6 +86,8 @@ __all__ = [
 ]
 
 SPEED_GAIN = 1.0  # K_v of the speed controller [1/s]
+TRACTION_SHARE = 0.5  # a driven axle's drive force stays below this share of mu F_z
+COAST = -1.0  # target speed meaning "throttle released": no longitudinal force
 
 
 @jit(inline="always")
@@ -111,15 +121,16 @@ def forces_row(
     ax_dem: float,
     mu: float,
     p: np.ndarray,
-) -> tuple[float, float, float, float, float, float, float, float, float, float, float]:
+) -> tuple[float, float, float, float, float, float, float, float, float, float, float, float, float]:
     """Tire and body forces of one vehicle (``cdf``, ``cdr``: cos of the steer angles).
 
-    :return: (a_y, a_x, alpha_f, alpha_r, F_yf, F_yr, F_zf, F_zr, F_xf, F_xr, M_body)
+    :return: (a_y, a_x, alpha_f, alpha_r, F_yf, F_yr, F_zf, F_zr, F_xf, F_xr, M_body, cap_f,
+        cap_r) with cap the axles' lateral capacities (sum of mu F_z kappa over the wheels,
+        with the forces each wheel really carries)
     """
     m = p[L.P_M]
     a = p[L.P_A]
     b = p[L.P_B]
-    h = p[L.P_H]
     code = int(p[L.P_TIRE])
     e = p[L.P_E]
     vxe = max(vx, p[L.P_VMIN])
@@ -128,26 +139,21 @@ def forces_row(
     af = beta + a * r / vxe - df
     ar = beta - b * r / vxe - dr
     xf_dem, xr_dem = longitudinal_split(p, m * ax_dem)
+    # traction control: a driven axle never takes more than TRACTION_SHARE of its friction
+    if xf_dem > 0.0:
+        xf_dem = min(xf_dem, TRACTION_SHARE * mu * fzf)
+    if xr_dem > 0.0:
+        xr_dem = min(xr_dem, TRACTION_SHARE * mu * fzr)
     if int(p[L.P_MODEL]) == L.MODEL_SINGLE_TRACK:
         fxf, fyf = _tire(af, fzf, xf_dem, mu, p[L.P_CF], p[L.P_KXF], e, code)
         fxr, fyr = _tire(ar, fzr, xr_dem, mu, p[L.P_CR], p[L.P_KXR], e, code)
         mbody = mz
+        capf = lateral_capacity(fzf, fxf, mu)
+        capr = lateral_capacity(fzr, fxr, mu)
     else:
-        d = p[L.P_TRACK]
-        dfz = m * vxe * r * h / d
-        wf = 0.5 * fzf
-        wr = 0.5 * fzr
-        # the transfer cannot lift more than 95 % of a wheel's share: each axle's wheel loads
-        # always add up to the axle load
-        lim_f = (1.0 - LOAD_FLOOR) * wf
-        lim_r = (1.0 - LOAD_FLOOR) * wr
-        dfzf = min(max(p[L.P_ROLLF] * dfz, -lim_f), lim_f)
-        dfzr = min(max((1.0 - p[L.P_ROLLF]) * dfz, -lim_r), lim_r)
-        fzfl = wf - dfzf
-        fzfr = wf + dfzf
-        fzrl = wr - dfzr
-        fzrr = wr + dfzr
-        diff = 2.0 * mz / (d * (cdf + cdr))
+        # lateral load transfer at the quasi-static lateral acceleration v_x r
+        fzfl, fzfr, fzrl, fzrr = wheel_loads(p, fzf, fzr, vxe * r)
+        diff = yaw_force_difference(mz, p[L.P_TRACK], cdf, cdr)
         xf = 0.5 * xf_dem
         xr = 0.5 * xr_dem
         cf2 = 0.5 * p[L.P_CF]
@@ -162,17 +168,22 @@ def forces_row(
         fyf = fyfl + fyfr
         fxr = fxrl + fxrr
         fyr = fyrl + fyrr
-        mbody = 0.5 * d * ((fxfr - fxfl) * cdf + (fxrr - fxrl) * cdr)
+        mbody = 0.5 * p[L.P_TRACK] * ((fxfr - fxfl) * cdf + (fxrr - fxrl) * cdr)
+        capf = lateral_capacity(fzfl, fxfl, mu) + lateral_capacity(fzfr, fxfr, mu)
+        capr = lateral_capacity(fzrl, fxrl, mu) + lateral_capacity(fzrr, fxrr, mu)
     ay = (fyf * cdf + fyr * cdr) / m
     ax = (fxf + fxr) / m
-    return ay, ax, af, ar, fyf, fyr, fzf, fzr, fxf, fxr, mbody
+    return ay, ax, af, ar, fyf, fyr, fzf, fzr, fxf, fxr, mbody, capf, capr
 
 
 @jit(inline="always")
 def speed_demand(
     vx: float, vy: float, r: float, v_target: float, a_profile: float, mu: float
 ) -> float:
-    """a_x,dem = a_profile + K_v (v_target - v_x) - r v_y, limited to +-0.8 mu g [m/s^2]."""
+    """a_x,dem = a_profile + K_v (v_target - v_x) - r v_y, limited to +-0.8 mu g [m/s^2]; 0
+    when coasting (``v_target`` < 0)."""
+    if v_target < 0.0:
+        return 0.0
     lim = 0.8 * mu * GRAVITY
     return min(max(a_profile + SPEED_GAIN * (v_target - vx) - r * vy, -lim), lim)
 
@@ -194,7 +205,7 @@ def deriv_row(
 ) -> tuple[float, float, float]:
     """Time derivative of the body states (v_x, v_y, r) of one vehicle."""
     ax_dem = speed_demand(vx, vy, r, v_target, a_profile, mu)
-    ay, ax, _, _, fyf, fyr, _, _, _, _, mbody = forces_row(
+    ay, ax, _, _, fyf, fyr, _, _, _, _, mbody, _, _ = forces_row(
         vx, vy, r, df, dr, cdf, cdr, mz, ax_dem, mu, p
     )
     rdot = (p[L.P_A] * fyf * cdf - p[L.P_B] * fyr * cdr + mbody) / p[L.P_IZ]
@@ -327,6 +338,8 @@ def outputs_row(
     res = forces_row(vx, vy, r, df, dr, math.cos(df), math.cos(dr), act[L.A_MZ], ax_dem, mu, p)
     for j in range(11):
         out[j] = res[j]
+    out[L.O_CAPF] = res[11]
+    out[L.O_CAPR] = res[12]
     out[L.O_BETA] = vy / max(vx, p[L.P_VMIN])
 
 

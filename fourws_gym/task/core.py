@@ -62,6 +62,12 @@ def check_integrable(vehicle: VehicleParams, dt: float, curriculum: Curriculum |
         m = 1.0 - curriculum.randomize_mass
         iz = 1.0 - curriculum.randomize_inertia
         c = 1.0 + curriculum.randomize_stiffness
+    if curriculum is not None and curriculum.randomize_cg >= min(vehicle.cg_to_front_axle, vehicle.cg_to_rear_axle):
+        raise ValueError(
+            f"curriculum.randomize_cg={curriculum.randomize_cg} m would move the CoG of vehicle {vehicle.name!r} "
+            f"past an axle (cg_to_front_axle={vehicle.cg_to_front_axle}, cg_to_rear_axle={vehicle.cg_to_rear_axle} m): "
+            f"it must be below both"
+        )
     t = vehicle.tire
     rate = fastest_mode_rate.py_func(
         vehicle.mass * m, vehicle.yaw_inertia * iz, vehicle.cg_to_front_axle, vehicle.cg_to_rear_axle,
@@ -309,7 +315,7 @@ class TaskCore:
             v = np.broadcast_to(np.asarray(terms[name], dtype=np.float64), (self.num_envs,))
             if not np.all(np.isfinite(v)):
                 i = int(np.flatnonzero(~np.isfinite(v))[0])
-                raise ValueError(f"reward term {name!r} is {v[i]!r} in sub-env {i} (must be finite)")
+                raise ValueError(f"reward term {name!r} is {float(v[i])!r} in sub-env {i} (must be finite)")
             rew[:, j] = v
         rew[autoreset] = 0.0  # NEXT_STEP reset rows: no reward
         self.rew = rew

@@ -1,0 +1,232 @@
+"""Every bad input gets a clear error naming the argument, the value and what is allowed; every
+accepted setting integrates stably or is refused at construction (the hardening issue)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import fourws_gym as fw
+from fourws_gym import maneuvers as M
+
+SEDAN = fw.load_vehicle("sedan")
+
+
+def _step_with(action: Any) -> None:
+    env = fw.FourWSEnv()
+    env.reset(seed=0)
+    env.step(action)
+
+
+def _vector_reset(seed: Any, n: int = 2) -> None:
+    fw.FourWSVectorEnv(n).reset(seed=seed)
+
+
+CASES: list[tuple[str, Callable[[], Any], str]] = [
+    (
+        "observe_true_state='no'",
+        lambda: fw.FourWSEnv(observe_true_state="no"),
+        r"observe_true_state='no' must be True or False",
+    ),
+    (
+        "randomize_vehicle='false'",
+        lambda: fw.FourWSEnv(randomize_vehicle="false"),
+        r"randomize_vehicle='false' must be True or False",
+    ),
+    (
+        "vehicle={'mass': 1500}",
+        lambda: fw.FourWSEnv(vehicle={"mass": 1500}),
+        r"vehicle=\{'mass': 1500\} must be a preset name",
+    ),
+    ("vehicle=42", lambda: fw.FourWSEnv(vehicle=42), r"vehicle=42 must be a preset name"),
+    (
+        "vehicle='no_such_car'",
+        lambda: fw.FourWSEnv(vehicle="no_such_car"),
+        r"vehicle='no_such_car' is not a preset; available: \['4wdev', 'sedan'\]",
+    ),
+    (
+        "curriculum={'speed_kmh': 50}",
+        lambda: fw.FourWSEnv(curriculum={"speed_kmh": 50}),
+        r"curriculum.speed_kmh=50 must be a list",
+    ),
+    (
+        "curriculum={'speed_kmh': [200, 30]}",
+        lambda: fw.FourWSEnv(curriculum={"speed_kmh": [200, 30]}),
+        r"speed_kmh\[1\]=30.0 is out of range",
+    ),
+    (
+        "sensors={'yaw_rate_noise_std': '0.1'}",
+        lambda: fw.FourWSEnv(sensors={"yaw_rate_noise_std": "0.1"}),
+        r"sensors.yaw_rate_noise_std='0.1' must be a number",
+    ),
+    (
+        "ekf={'process_noise_std': 0.1}",
+        lambda: fw.FourWSEnv(ekf={"process_noise_std": 0.1}),
+        r"ekf.process_noise_std=0.1 must be a list",
+    ),
+    ("render_size='big'", lambda: fw.FourWSEnv(render_size="big"), r"render_size='big' must be \(width, height\)"),
+    ("dt=0.5", lambda: fw.FourWSEnv(dt=0.5), r"dt=0.5 is out of range; allowed: 0.001 <= dt <= 0.1"),
+    ("dt='0.01'", lambda: fw.FourWSEnv(dt="0.01"), r"dt='0.01' must be a number"),
+    ("substeps=0", lambda: fw.FourWSEnv(substeps=0), r"substeps=0 is out of range"),
+    ("num_envs=True", lambda: fw.FourWSVectorEnv(True), r"num_envs=True must be an integer"),
+    ("num_envs=0", lambda: fw.FourWSVectorEnv(0), r"num_envs=0 is out of range"),
+    (
+        "actuators='all'",
+        lambda: fw.FourWSEnv(actuators="all"),
+        r"actuators='all' is not valid; valid: \['rear', 'front_rear', 'front_rear_yaw'\]",
+    ),
+    ("action 'left'", lambda: _step_with("left"), r"action='left' must be an array"),
+    ("action {'rear': 1}", lambda: _step_with({"rear": 1.0}), r"action=\{'rear': 1.0\} must be an array"),
+    ("action [1j, 0]", lambda: _step_with(np.array([1j, 0])), r"action has dtype complex128"),
+    ("action [nan, 0]", lambda: _step_with(np.array([math.nan, 0.0])), r"action contains NaN or inf at index \(0,\)"),
+    ("action shape (3,)", lambda: _step_with(np.zeros(3)), r"action has shape \(3,\), expected \(2,\)"),
+    ("reset(seed=2**64)", lambda: fw.FourWSEnv().reset(seed=2**64), r"seed=18446744073709551616 is out of range"),
+    ("reset(seed=-1)", lambda: fw.FourWSEnv().reset(seed=-1), r"seed=-1 is out of range"),
+    ("reset(seed=1.5)", lambda: fw.FourWSEnv().reset(seed=1.5), r"seed=1.5 must be an integer"),
+    ("vector reset(seed=-1)", lambda: _vector_reset(-1), r"seed=-1 is out of range"),
+    (
+        "vector reset(seed=2**62 - 1)",
+        lambda: _vector_reset(2**62 - 1),
+        r"sub-env seeds seed \+ i must stay below 2\*\*62",
+    ),
+    ("vector reset(seed=[0, 'a'])", lambda: _vector_reset([0, "a"]), r"seed\[1\]='a' must be an integer"),
+    ("table_steer(dt=0)", lambda: M.table_steer([0.0, 1.0], [0.0, 10.0], dt=0.0), r"steering: dt=0.0 is out of range"),
+    ("table_steer(t not increasing)", lambda: M.table_steer([0.0, 0.0], [0.0, 10.0]), r"t must be strictly increasing"),
+    ("with_changes(mass=-1)", lambda: SEDAN.with_changes(mass=-1.0), r"mass=-1.0 is out of range"),
+    ("with_changes(mas=1)", lambda: SEDAN.with_changes(mas=1.0), r"unknown field\(s\) \['mas'\]"),
+    (
+        "with_changes(tire={'cornering_stiffness_rear': 1})",
+        lambda: SEDAN.with_changes(tire={"cornering_stiffness_rear": 1.0}),
+        r"cornering_stiffness_rear=1.0 is out of range",
+    ),
+    (
+        "friction_estimator={'mode': 'magic'}",
+        lambda: fw.FourWSEnv(friction_estimator={"mode": "magic"}),
+        r"mode='magic' is not valid",
+    ),
+    (
+        "reward_weights={'tracking': -1}",
+        lambda: fw.FourWSEnv(reward_weights={"tracking": -1.0}),
+        r"tracking=-1.0 is out of range",
+    ),
+    (
+        "curriculum randomize_cg past an axle",
+        lambda: fw.FourWSEnv(vehicle=SEDAN.with_changes(cg_to_rear_axle=0.08)),
+        r"randomize_cg=0.1 m would move the CoG",
+    ),
+    ("unknown env argument", lambda: fw.FourWSEnv(actuator="rear"), r"unknown argument\(s\) \['actuator'\]"),
+]
+
+
+@pytest.mark.parametrize(("what", "call", "message"), CASES, ids=[c[0] for c in CASES])
+def test_bad_input_gets_a_clear_error(what: str, call: Callable[[], Any], message: str) -> None:
+    with pytest.raises((ValueError, TypeError), match=message):
+        call()
+
+
+def test_numpy_scalars_are_numbers() -> None:
+    env = fw.FourWSEnv(dt=np.float32(0.01), substeps=np.int64(2), spin_beta_limit=np.float64(0.3))
+    assert env.core.dt == pytest.approx(0.01, rel=1e-6)
+    env.reset(seed=np.int64(3))
+    obs, *_ = env.step(np.zeros(2, dtype=np.float32))
+    assert np.isfinite(obs).all()
+
+
+def test_vector_and_single_env_accept_the_same_seeds() -> None:
+    for seed in (0, 7, 2**62 - 8):
+        fw.FourWSEnv().reset(seed=seed)
+        fw.FourWSVectorEnv(4).reset(seed=seed)  # the largest keeps s + i below 2**62
+
+
+def test_csv_row_with_a_missing_field(tmp_path: Path) -> None:
+    path = tmp_path / "steer.csv"
+    path.write_text("t_s,steering_wheel_deg\n0,0\n0.5,\n1.0,20\n")
+    with pytest.raises(ValueError, match=r"steer.csv: line 3: field 'steering_wheel_deg' is missing"):
+        M.table_steer_from_csv(path)
+
+
+def test_named_scenario_that_cannot_be_built_says_which_and_why() -> None:
+    soft = SEDAN.with_changes(tire={"cornering_stiffness_front": 1.0e3, "cornering_stiffness_rear": 2.0e6})
+    with pytest.raises(
+        ValueError,
+        match=r"scenario 'iso7401_step' cannot be built for vehicle 'sedan': steering-wheel amplitude 3237.2 deg "
+        r"is out of range",
+    ):
+        fw.FourWSEnv(vehicle=soft, scenario="iso7401_step")
+
+
+def test_analytic_controller_on_a_rear_heavy_car() -> None:
+    """a = 4.9 m, b = 0.05 m: the zero-sideslip ratio never reaches -0.05, so there is no
+    counter-phase range (v_low = 0) instead of a math domain error."""
+    car = SEDAN.with_changes(cg_to_front_axle=4.9, cg_to_rear_axle=0.05)
+    env = fw.FourWSEnv(vehicle=car, scenario="seed000_dry")
+    ctrl = fw.AnalyticFourWS.from_env(env)
+    assert ctrl.v_low == 0.0
+    obs, _ = env.reset(seed=0)
+    a, _ = ctrl.predict(obs)
+    assert np.isfinite(a).all()
+
+
+def test_load_vehicle_notices_a_changed_file(tmp_path: Path) -> None:
+    import yaml
+
+    from fourws_gym.config import to_dict
+
+    path = tmp_path / "car.yaml"
+    path.write_text(yaml.safe_dump(to_dict(SEDAN)))
+    assert fw.load_vehicle(path).mass == SEDAN.mass
+    path.write_text(yaml.safe_dump(to_dict(SEDAN.with_changes(mass=1700.0))) + "\n")
+    assert fw.load_vehicle(path).mass == 1700.0
+
+
+# ---- numerics: accepted settings integrate stably, or are refused ------------------------
+
+
+@pytest.mark.parametrize(
+    ("changes", "dt"),
+    [
+        ({"mass": 50.0, "yaw_inertia": 5.0}, 0.01),
+        ({}, 0.1),
+        ({"mass": 1.0e4, "yaw_inertia": 5.0}, 0.01),
+        ({"mass": 200.0, "yaw_inertia": 40.0}, 0.05),
+    ],
+)
+def test_extreme_vehicles_integrate_stably(changes: dict, dt: float) -> None:  # type: ignore[type-arg]
+    veh = SEDAN.with_changes(**changes)
+    env = fw.FourWSVectorEnv(4, vehicle=veh, scenario=["seed000_dry", "fmvss126_swd", "low_mu_sine", "straight"], dt=dt)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(int(4.0 / dt)):
+        obs, r, te, tr, info = env.step(rng.uniform(-1, 1, (4, 2)))
+        assert np.isfinite(obs).all() and np.isfinite(r).all()
+        assert np.all(np.abs(info["vx"]) < 100.0)  # no blow-up (v_x started at 60-100 km/h)
+
+
+def test_unintegrable_vehicle_is_refused_naming_the_parameters() -> None:
+    veh = SEDAN.with_changes(mass=50.0, yaw_inertia=5.0, min_speed=0.5)
+    with pytest.raises(ValueError, match=r"cannot be integrated stably: .*mass=50.0, yaw_inertia=5.0.*dt=0.01"):
+        fw.FourWSEnv(vehicle=veh, scenario="seed000_dry")
+
+
+def test_non_finite_results_raise_naming_the_sub_env() -> None:
+    def nan_reward(info, action, prev, terminated):  # type: ignore[no-untyped-def]
+        out = np.zeros_like(info["beta"])
+        out[1] = math.nan
+        return {"x": out}
+
+    env = fw.FourWSVectorEnv(3, reward=nan_reward)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"reward term 'x' is nan in sub-env 1"):
+        env.step(np.zeros((3, 2)))
+
+
+def test_gym_make_checker_passes() -> None:
+    from gymnasium.utils.env_checker import check_env
+
+    check_env(gym.make("FourWS-v0").unwrapped, skip_render_check=True)
