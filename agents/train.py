@@ -37,6 +37,7 @@ from typing import Any, Literal
 import numpy as np
 import yaml
 
+from agents.checkpoint import latest_checkpoint
 from agents.envs import EntryPoint
 from fourws_gym.config import check_range, from_dict, merge, read_yaml, to_dict
 
@@ -55,6 +56,8 @@ class TrainConfig:
     :param torch_threads: torch CPU threads (1: several times faster for small MLPs on 2 cores)
     :param vec_normalize: normalize observations and rewards with VecNormalize
     :param checkpoint_interval: steps between numbered checkpoints
+    :param resume_interval_s: wall-clock seconds between resume checkpoints (the newest two
+        are kept; each holds the run's complete state, so ``--resume`` continues exactly)
     :param eval_interval: steps between validations
     :param eval_seeds: validation batches; batch s holds ``eval_episodes`` fixed episodes
     :param eval_episodes: episodes per validation batch
@@ -81,6 +84,7 @@ class TrainConfig:
     torch_threads: int = 1
     vec_normalize: bool = True
     checkpoint_interval: int = 50_000
+    resume_interval_s: float = 30.0
     eval_interval: int = 25_000
     eval_seeds: tuple[int, ...] = (0, 1)
     eval_episodes: int = 32
@@ -103,6 +107,7 @@ class TrainConfig:
         check_range("seed", self.seed, 0, 2**31)
         check_range("torch_threads", self.torch_threads, 1, 256)
         check_range("checkpoint_interval", self.checkpoint_interval, 1, 1.0e10)
+        check_range("resume_interval_s", self.resume_interval_s, 0.0, 1.0e6)
         check_range("eval_interval", self.eval_interval, 1, 1.0e10)
         check_range("eval_episodes", self.eval_episodes, 1, 4096)
         check_range("residual_scale", self.residual_scale, 0.0, 2.0)
@@ -229,83 +234,60 @@ def build_env(cfg: TrainConfig, seed_offset: int = 0) -> Any:
     return env
 
 
-# ---- checkpoints ---------------------------------------------------------------------------
+# ---- checkpoints and callbacks ----------------------------------------------------------------
 
 
-def save_checkpoint(model: Any, env: Any, target: Path, with_buffer: bool) -> None:
-    """Write model (+ VecNormalize, + replay buffer) into ``target`` atomically."""
-    from stable_baselines3.common.vec_env import VecNormalize
+def save_model_dir(model: Any, env: Any, target: Path) -> None:
+    """A loadable agent directory (model.zip, normalization.json; best/ and final/)."""
+    from agents.checkpoint import save_checkpoint
 
-    from agents.policies import save_normalization
-
-    tmp = target.with_name(target.name + ".tmp")
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    tmp.mkdir(parents=True)
-    model.save(tmp / "model.zip")
-    if isinstance(env, VecNormalize):
-        env.save(str(tmp / "vecnormalize.pkl"))
-        save_normalization(env, tmp / "normalization.json")
-    if with_buffer and hasattr(model, "replay_buffer") and model.replay_buffer is not None:
-        model.save_replay_buffer(tmp / "replay_buffer.pkl")
-    (tmp / "state.json").write_text(json.dumps({"num_timesteps": int(model.num_timesteps)}))
-    old = target.with_name(target.name + ".old")
-    if target.exists():
-        if old.exists():
-            shutil.rmtree(old)
-        target.rename(old)
-    tmp.rename(target)
-    if old.exists():
-        shutil.rmtree(old)
+    save_checkpoint(model, env, target, with_buffer=False)
 
 
-def latest_checkpoint(run: Path) -> Path | None:
-    """The checkpoint ``--resume`` continues from: the one with the most timesteps."""
-    best: tuple[int, Path] | None = None
-    for d in (run / "checkpoints").glob("*"):
-        state = d / "state.json"
-        if d.is_dir() and state.exists() and not d.name.endswith((".tmp", ".old")):
-            n = int(json.loads(state.read_text())["num_timesteps"])
-            if best is None or n > best[0]:
-                best = (n, d)
-    return None if best is None else best[1]
+def make_callbacks(cfg: TrainConfig, run: Path, env: Any, resumed: dict[str, Any] | None = None) -> Any:
+    """The run's callbacks: checkpoints (resume and numbered), envelope logs, validation.
 
-
-def make_callbacks(cfg: TrainConfig, run: Path, env: Any) -> Any:
+    Their state (when the next numbered checkpoint and validation are due, the best
+    validation score) lives in one dict that every checkpoint saves and ``resumed`` restores.
+    """
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
+    from agents.checkpoint import save_checkpoint
+
     is_ppo = cfg.algo == "ppo"
+    state: dict[str, Any] = {"next_numbered": cfg.checkpoint_interval, "next_eval": cfg.eval_interval, "best": None}
+    if resumed:
+        state.update(resumed)
 
     class Checkpoints(BaseCallback):
-        """Numbered checkpoints every ``checkpoint_interval`` steps, and ``last`` for resume."""
+        """At the start of a rollout (between two updates): the resume checkpoint
+        ``checkpoints/last_<steps>`` every ``resume_interval_s`` seconds (the newest two are
+        kept) and a numbered ``checkpoints/step_<steps>`` every ``checkpoint_interval`` steps."""
 
         def __init__(self) -> None:
             super().__init__()
-            self.next_numbered = cfg.checkpoint_interval
-
-        def _init_callback(self) -> None:
-            n = self.model.num_timesteps
-            self.next_numbered = (n // cfg.checkpoint_interval + 1) * cfg.checkpoint_interval
+            self.last_save = time.monotonic()
 
         def _on_step(self) -> bool:
-            if not is_ppo and self.num_timesteps >= self.next_numbered:
-                self._save(numbered=True)
             return True
 
-        def _on_rollout_end(self) -> None:
-            if is_ppo:
-                self._save(numbered=self.num_timesteps >= self.next_numbered, last=True)
-
-        def _save(self, numbered: bool, last: bool = False) -> None:
-            # PPO: at a rollout end the checkpoint holds exactly the steps collected so far
-            # (the update of this rollout runs after this callback, and is redone on resume)
-            if numbered:
-                save_checkpoint(self.model, env, run / "checkpoints" / f"step_{self.num_timesteps:09d}", True)
-                self.next_numbered += cfg.checkpoint_interval
-                if not is_ppo:
-                    last = True
-            if last:
-                save_checkpoint(self.model, env, run / "checkpoints" / "last", not is_ppo)
+        def _on_rollout_start(self) -> None:
+            n = self.model.num_timesteps
+            if n == 0:
+                return
+            root = run / "checkpoints"
+            with_buffer = not is_ppo
+            if n >= state["next_numbered"]:
+                while state["next_numbered"] <= n:
+                    state["next_numbered"] += cfg.checkpoint_interval
+                save_checkpoint(
+                    self.model, env, root / f"step_{n:012d}", with_buffer=with_buffer, callbacks=dict(state)
+                )
+            if time.monotonic() - self.last_save >= cfg.resume_interval_s:
+                save_checkpoint(
+                    self.model, env, root / f"last_{n:012d}", with_buffer=with_buffer, callbacks=dict(state), keep=2
+                )
+                self.last_save = time.monotonic()
 
     class EnvelopeLog(BaseCallback):
         """Mean envelope cost and normalized yaw tracking error of the training rollouts."""
@@ -338,26 +320,12 @@ def make_callbacks(cfg: TrainConfig, run: Path, env: Any) -> Any:
             self.n = 0
 
     class Validation(BaseCallback):
-        """Validate on fixed curriculum episodes; keep the best model."""
-
-        def __init__(self) -> None:
-            super().__init__()
-            self.next_eval = cfg.eval_interval
-            self.best = -np.inf
-            path = run / "eval.csv"
-            if path.exists():
-                with path.open() as fh:
-                    rows = list(csv.DictReader(fh))
-                if rows:
-                    self.best = max(float(r["mean_reward"]) for r in rows)
-
-        def _init_callback(self) -> None:
-            n = self.model.num_timesteps
-            self.next_eval = (n // cfg.eval_interval + 1) * cfg.eval_interval
+        """Validate on fixed curriculum episodes every ``eval_interval`` steps; keep the best."""
 
         def _on_step(self) -> bool:
-            if self.num_timesteps >= self.next_eval:
-                self.next_eval += cfg.eval_interval
+            if self.num_timesteps >= state["next_eval"]:
+                while state["next_eval"] <= self.num_timesteps:
+                    state["next_eval"] += cfg.eval_interval
                 self._evaluate()
             return True
 
@@ -372,9 +340,9 @@ def make_callbacks(cfg: TrainConfig, run: Path, env: Any) -> Any:
                 if new:
                     w.writeheader()
                 w.writerow({"timesteps": self.num_timesteps, **res})
-            if res["mean_reward"] > self.best:
-                self.best = res["mean_reward"]
-                save_checkpoint(self.model, env, run / "best", False)
+            if state["best"] is None or res["mean_reward"] > state["best"]:
+                state["best"] = res["mean_reward"]
+                save_model_dir(self.model, env, run / "best")
 
     return CallbackList([Checkpoints(), EnvelopeLog(), Validation()])
 
@@ -457,48 +425,84 @@ def train(
 
     :param cfg: the validated config
     :param run: the run directory (holds config.yaml)
-    :param resume_from: a checkpoint directory to continue from
+    :param resume_from: a checkpoint directory to continue from exactly (model, optimizer,
+        normalization, env and RNG states: the run ends as if never stopped)
     :param progress_bar: show SB3's progress bar
     :param callbacks: extra SB3 callbacks, run after the run's own
     """
     import torch
-    from stable_baselines3.common.vec_env import VecNormalize
+
+    from agents.checkpoint import load_checkpoint
 
     torch.set_num_threads(cfg.torch_threads)
     cls = _algo_class(cfg.algo)
     env = build_env(cfg)
+    resumed = None
     if resume_from is not None:
-        if isinstance(env, VecNormalize):
-            env = VecNormalize.load(str(resume_from / "vecnormalize.pkl"), env.venv)
-        model = cls.load(resume_from / "model.zip", env=env, device="cpu", tensorboard_log=str(run / "tb"))
-        if (resume_from / "replay_buffer.pkl").exists():
-            model.load_replay_buffer(resume_from / "replay_buffer.pkl")
-        done = int(model.num_timesteps)
-        print(f"resuming {run} from {resume_from.name} at {done} timesteps", flush=True)
+        model, env, ck = load_checkpoint(resume_from, cls, env, tensorboard_log=str(run / "tb"))
+        resumed = ck.get("callbacks") or None
+        _rewind_records(run, int(model.num_timesteps))
+        if not ck.get("exact", True):
+            print("warning: a wrapper's state could not be saved: the resumed run may differ", flush=True)
+        print(f"resuming {run} from {resume_from.name} at {int(model.num_timesteps)} timesteps", flush=True)
     else:
         model = cls(
             cfg.policy, env, seed=cfg.seed, tensorboard_log=str(run / "tb"), verbose=0, device="cpu",
             **algo_kwargs(cfg),
         )
-        done = 0
-    remaining = cfg.total_timesteps - done
+    remaining = cfg.total_timesteps - int(model.num_timesteps)
     if remaining > 0:
         model.learn(
             total_timesteps=remaining,
-            callback=[make_callbacks(cfg, run, env), *(callbacks or [])],
+            callback=[make_callbacks(cfg, run, env, resumed), *(callbacks or [])],
             reset_num_timesteps=resume_from is None,
             progress_bar=progress_bar,
             tb_log_name=cfg.algo,
         )
     final = run / "final"
-    save_checkpoint(model, env, final, False)
+    save_model_dir(model, env, final)
     shutil.copy(run / "config.yaml", final / "config.yaml")
     if (run / "best").exists():
         shutil.copy(run / "config.yaml", run / "best" / "config.yaml")
     plot_learning_curve(run)
-    (run / "done.json").write_text(json.dumps({"num_timesteps": int(model.num_timesteps)}))
+    core = env.unwrapped if hasattr(env, "unwrapped") else None
+    episodes = _episode_counters(env)
+    (run / "done.json").write_text(json.dumps({
+        "num_timesteps": int(model.num_timesteps),
+        "n_updates": int(getattr(model, "_n_updates", 0)),
+        "episodes_started": episodes,
+    }))
+    del core
     env.close()
     return final
+
+
+def _rewind_records(run: Path, num_timesteps: int) -> None:
+    """Before a resume: drop what the killed process recorded after the checkpoint (the
+    resumed run redoes it identically): eval.csv rows past it and a newer best/."""
+    path = run / "eval.csv"
+    if path.exists():
+        with path.open() as fh:
+            rows = list(csv.DictReader(fh))
+        if rows:
+            keep = [r for r in rows if int(r["timesteps"]) <= num_timesteps]
+            with path.open("w", newline="") as fh:
+                w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+                w.writeheader()
+                w.writerows(keep)
+    best = run / "best" / "state.json"
+    if best.exists() and int(json.loads(best.read_text())["num_timesteps"]) > num_timesteps:
+        shutil.rmtree(run / "best")
+
+
+def _episode_counters(env: Any) -> list[int] | None:
+    """Per sub-env, how many episodes the training env has started (from its state)."""
+    from agents.checkpoint import env_state
+
+    for st in env_state(env)[0]:
+        if isinstance(st, dict) and "core" in st:
+            return [int(e) for e in st["core"]["episode"]]
+    return None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -521,6 +525,10 @@ def main(argv: list[str] | None = None) -> int:
                 raise ValueError(f"{run}: not a run directory (no config.yaml)")
             cfg = load_config(run / "config.yaml", overrides)
             ckpt = latest_checkpoint(run)
+            if ckpt is not None:
+                from agents.checkpoint import _verify
+
+                _verify(ckpt)
             if ckpt is None:
                 print(f"{run}: no checkpoint yet; starting over in the same directory", flush=True)
         elif args.config is not None:

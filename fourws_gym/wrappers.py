@@ -49,6 +49,14 @@ class ResidualAction(VectorWrapper):
         self.base = base
         self._obs: np.ndarray | None = None
 
+    def get_state(self) -> dict[str, Any]:
+        """The wrapper's running state (the latest observation), for checkpoints."""
+        return {"obs": None if self._obs is None else self._obs.copy()}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`get_state`'s result."""
+        self._obs = None if state["obs"] is None else np.asarray(state["obs"]).copy()
+
     def reset(self, *, seed: Any = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
         obs, info = self.env.reset(seed=seed, options=options)
         self._obs = np.asarray(obs)

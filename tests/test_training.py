@@ -129,62 +129,134 @@ def test_short_run_writes_a_run_directory_with_a_loadable_model(tmp_path: Path) 
     assert action.shape == (3, 2) and np.all(np.abs(action) <= 1)
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("algo", ["ppo", "sac"])
-def test_killed_run_resumes_to_the_same_total_timesteps(tmp_path: Path, algo: str) -> None:
-    """A run killed with SIGKILL mid-way and resumed with --resume ends with exactly the
-    total timesteps of an uninterrupted run (and keeps its replay buffer for SAC)."""
-    if algo == "ppo":
-        cfg = {**TINY_PPO, "total_timesteps": 4096, "eval_interval": 10_000}
+def _final_params(run: Path) -> dict[str, np.ndarray]:
+    import zipfile
+
+    import torch
+
+    with zipfile.ZipFile(run / "final" / "model.zip") as zf:
+        with zf.open("policy.pth") as fh:
+            sd = torch.load(fh, map_location="cpu", weights_only=True)
+    return {k: v.numpy() for k, v in sd.items()}
+
+
+def _kill_and_resume(path: Path, runs: Path, env: dict, kill: str, at: int) -> tuple[Path, int]:  # type: ignore[type-arg]
+    """Start a run, SIGKILL it (``kill="timer"``: once a checkpoint past ``at`` steps exists;
+    ``"save"``: inside the ``at``-th checkpoint save, by fault injection), resume it until
+    done; returns (run dir, number of kills)."""
+    from agents.checkpoint import KILL_IN_SAVE_ENV
+
+    runs.mkdir()
+    kills = 0
+    if kill == "save":
+        proc = subprocess.run(
+            _train_cmd(["--config", str(path), "--runs-dir", str(runs)]), cwd=ROOT,
+            env={**env, KILL_IN_SAVE_ENV: str(at)}, timeout=600,
+        )
+        assert proc.returncode == -signal.SIGKILL
+        kills += 1
+        run = _run_dir(runs)
+        assert any(d.name.startswith(".") for d in (run / "checkpoints").iterdir())  # the partial save is there
     else:
-        cfg = {
-            **TINY_PPO,
-            "algo": "sac",
-            "total_timesteps": 3000,
-            "checkpoint_interval": 600,
-            "eval_interval": 10_000,
-            "algo_kwargs": {
-                "learning_starts": 200,
-                "batch_size": 64,
-                "buffer_size": 10_000,
-                "policy_kwargs": {"net_arch": [16, 16]},
-            },
-        }
-    path = write(tmp_path, cfg)
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    # uninterrupted reference
-    ref = tmp_path / "ref"
-    subprocess.run(
-        _train_cmd(["--config", str(path), "--runs-dir", str(ref)]), check=True, cwd=ROOT, env=env, timeout=600
-    )
-    ref_steps = json.loads((_run_dir(ref) / "done.json").read_text())["num_timesteps"]
-    # killed and resumed
-    runs = tmp_path / "runs"
-    proc = subprocess.Popen(_train_cmd(["--config", str(path), "--runs-dir", str(runs)]), cwd=ROOT, env=env)
-    deadline = time.time() + 600
-    killed_at = None
-    while time.time() < deadline and proc.poll() is None:
-        if runs.exists() and any(runs.iterdir()):
-            ck = latest_checkpoint(_run_dir(runs))
-            if ck is not None:
-                n = json.loads((ck / "state.json").read_text())["num_timesteps"]
-                if n >= cfg["total_timesteps"] // 3:
+        proc = subprocess.Popen(_train_cmd(["--config", str(path), "--runs-dir", str(runs)]), cwd=ROOT, env=env)
+        deadline = time.time() + 600
+        while time.time() < deadline and proc.poll() is None:
+            if any(runs.iterdir()):
+                ck = latest_checkpoint(_run_dir(runs))
+                if ck is not None and json.loads((ck / "state.json").read_text())["num_timesteps"] >= at:
+                    time.sleep(0.3)  # land anywhere in the next rollout
                     os.kill(proc.pid, signal.SIGKILL)
-                    killed_at = n
+                    kills += 1
                     break
-        time.sleep(0.05)
-    proc.wait(timeout=60)
-    assert killed_at is not None, "the run ended before it could be killed"
-    run = _run_dir(runs)
+            time.sleep(0.02)
+        proc.wait(timeout=60)
+        assert kills == 1, "the run ended before it could be killed"
+        run = _run_dir(runs)
     assert not (run / "done.json").exists()
-    if algo == "sac":
-        assert (latest_checkpoint(run) / "replay_buffer.pkl").exists()  # type: ignore[operator]
     out = subprocess.run(
         _train_cmd(["--resume", str(run)]), check=True, cwd=ROOT, env=env, timeout=600, capture_output=True, text=True
     )
     assert "resuming" in out.stdout
-    steps = json.loads((run / "done.json").read_text())["num_timesteps"]
-    assert steps == ref_steps == cfg["total_timesteps"] + (-cfg["total_timesteps"]) % (128 * 2 if algo == "ppo" else 2)
+    return run, kills
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("algo", "kill"), [("ppo", "timer"), ("ppo", "save"), ("sac", "timer")])
+def test_killed_run_resumes_exactly(tmp_path: Path, algo: str, kill: str) -> None:
+    """A run killed with SIGKILL (at a random time, or inside a checkpoint save) and resumed
+    with --resume ends as the uninterrupted run: the same env steps, PPO updates, episodes
+    started per sub-env (none driven twice) and the same final parameters, bit for bit."""
+    if algo == "ppo":
+        cfg = {**TINY_PPO, "total_timesteps": 4096, "eval_interval": 1024, "resume_interval_s": 0.0}
+    else:
+        cfg = {
+            **TINY_PPO,
+            "algo": "sac",
+            "total_timesteps": 2400,
+            "eval_interval": 1000,
+            "resume_interval_s": 0.0,
+            "algo_kwargs": {
+                "learning_starts": 200,
+                "batch_size": 64,
+                "buffer_size": 10_000,
+                "train_freq": 8,
+                "gradient_steps": 4,
+                "policy_kwargs": {"net_arch": [16, 16]},
+            },
+        }
+    path = write(tmp_path, cfg)
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
+    ref = tmp_path / "ref"
+    subprocess.run(
+        _train_cmd(["--config", str(path), "--runs-dir", str(ref)]), check=True, cwd=ROOT, env=env, timeout=600
+    )
+    ref_run = _run_dir(ref)
+    at = 3 if kill == "save" else cfg["total_timesteps"] // 3
+    run, kills = _kill_and_resume(path, tmp_path / "runs", env, kill, at)
+    assert kills == 1
+    done, ref_done = (json.loads((r / "done.json").read_text()) for r in (run, ref_run))
+    assert done == ref_done  # env steps, updates, episodes started per sub-env
+    a, b = _final_params(run), _final_params(ref_run)
+    assert a.keys() == b.keys()
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    # the validation record has no duplicated evaluation
+    rows = [r.split(",")[0] for r in (run / "eval.csv").read_text().splitlines()[1:]]
+    assert rows == [r.split(",")[0] for r in (ref_run / "eval.csv").read_text().splitlines()[1:]]
+
+
+@pytest.mark.parametrize(
+    ("damage", "message"),
+    [
+        ("truncate_model", r"model.zip: damaged"),
+        ("empty_vecnormalize", r"vecnormalize.pkl: damaged"),
+        ("delete_vecnormalize", r"vecnormalize.pkl: missing"),
+        ("garble_state", r"state.json: not valid JSON"),
+    ],
+)
+def test_damaged_checkpoint_gives_a_clear_error(tmp_path: Path, damage: str, message: str) -> None:
+    cfg = {**TINY_PPO, "total_timesteps": 1024, "eval_interval": 10_000, "resume_interval_s": 0.0}
+    runs = tmp_path / "runs"
+    assert main(["--config", str(write(tmp_path, cfg)), "--runs-dir", str(runs), "--no-progress-bar"]) == 0
+    run = _run_dir(runs)
+    (run / "done.json").unlink()
+    ck = latest_checkpoint(run)
+    assert ck is not None
+    if damage == "truncate_model":
+        data = (ck / "model.zip").read_bytes()
+        (ck / "model.zip").write_bytes(data[: len(data) // 2])
+    elif damage == "empty_vecnormalize":
+        (ck / "vecnormalize.pkl").write_bytes(b"")
+    elif damage == "delete_vecnormalize":
+        (ck / "vecnormalize.pkl").unlink()
+    else:
+        (ck / "state.json").write_text('{"num_timesteps": 5')
+    with pytest.raises(ValueError, match=message):
+        from agents.checkpoint import _verify
+
+        _verify(ck)
+    if damage != "garble_state":  # a garbled state.json makes the directory not a checkpoint
+        assert main(["--resume", str(run), "--no-progress-bar"]) == 2
 
 
 USER_WRAPPER = """

@@ -133,6 +133,26 @@ class FourWSVectorEnv(VectorEnv):
             [core.curriculum.episode_duration if m is None else m.duration for m in core.maneuvers], dtype=np.float64
         )
 
+    def get_state(self) -> dict[str, Any]:
+        """The env's complete running state (the task core's arrays, autoreset flags, the
+        seeding generator): with :meth:`set_state` an env built with the same arguments
+        continues exactly where this one is, e.g. after a training run was killed."""
+        return {
+            "core": self.core.get_state(),
+            "autoreset": self._autoreset.copy(),
+            "key_set": self._key_set,
+            "needs_reset": self._needs_reset,
+            "np_random": self.np_random.bit_generator.state,
+        }
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`get_state`'s result."""
+        self.core.set_state(state["core"])
+        self._autoreset[:] = state["autoreset"]
+        self._key_set = bool(state["key_set"])
+        self._needs_reset = bool(state["needs_reset"])
+        self.np_random.bit_generator.state = state["np_random"]
+
     def reset(
         self, *, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:

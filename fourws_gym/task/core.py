@@ -321,6 +321,28 @@ class TaskCore:
         self.rew = rew
         self.reward[:] = rew.sum(axis=1)
 
+    STATE_ARRAYS = (
+        "key", "episode", "step_count", "scen", "tab", "p", "x", "act", "xh", "P", "ecu", "aux", "out",
+        "env", "obs", "info", "rew", "reward", "terminated", "truncated", "cmd",
+    )
+
+    def get_state(self) -> dict[str, Any]:
+        """Everything that changes while the envs run (copies): with :meth:`set_state` a core
+        built with the same arguments continues exactly where this one is (checkpoints)."""
+        state: dict[str, Any] = {name: getattr(self, name).copy() for name in self.STATE_ARRAYS}
+        state["reward_names"] = self.reward_names
+        return state
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`get_state`'s result (shapes must match this core's)."""
+        for name in self.STATE_ARRAYS:
+            have = getattr(self, name)
+            new = np.asarray(state[name])
+            if name not in ("info", "rew", "tab") and new.shape != have.shape:
+                raise ValueError(f"env state: {name} has shape {new.shape}, this env has {have.shape}")
+            setattr(self, name, new.astype(have.dtype, copy=True))
+        self.reward_names = tuple(state["reward_names"])
+
     def options_dict(self) -> dict[str, Any]:
         """The resolved configuration (for run directories and reports)."""
         return {
