@@ -230,3 +230,12 @@ def test_gym_make_checker_passes() -> None:
     from gymnasium.utils.env_checker import check_env
 
     check_env(gym.make("FourWS-v0").unwrapped, skip_render_check=True)
+
+
+def test_short_fuzz_finds_no_non_finite_value_or_exception() -> None:
+    """A short run of ``python -m agents.fuzz`` (the full one drives >= 10^6 steps)."""
+    from agents.fuzz import fuzz
+
+    rep = fuzz(150_000, seed=7, time_limit_s=120.0)
+    assert rep["configurations"] >= 3 and rep["vector_steps"] >= 150_000
+    assert rep["failures"] == [], rep["failures"][:2]
