@@ -94,6 +94,7 @@ def make_vec_env(
     reward: EntryPoint | Any | None = None,
     residual_scale: float = 0.0,
     autoreset_mode: AutoresetMode = AutoresetMode.NEXT_STEP,
+    residual_gains: Mapping[str, float] | None = None,
 ) -> VectorEnv:
     """The run's env stack (see the module docstring).
 
@@ -104,6 +105,7 @@ def make_vec_env(
     :param reward: the reward (None: the default StabilityReward with ``env_kwargs``'s weights)
     :param residual_scale: > 0: a residual agent on top of AnalyticFourWS
     :param autoreset_mode: NEXT_STEP for evaluation rollouts, SAME_STEP for SB3
+    :param residual_gains: the AnalyticGains fields of the residual base (None: the defaults)
     """
     specs = [_wrapper(w) for w in wrappers]
     n_single = 0
@@ -136,12 +138,13 @@ def make_vec_env(
     for fn, wk, _ in specs[n_single:]:
         env = fn(env, **wk)
     if residual_scale > 0:
-        env = ResidualAction(env, scale=residual_scale, base=_residual_base(env, kwargs))
+        env = ResidualAction(env, scale=residual_scale, base=_residual_base(env, kwargs, residual_gains))
     return env
 
 
-def _residual_base(env: VectorEnv, kwargs: Mapping[str, Any]) -> Any:
-    from fourws_gym.controllers import AnalyticFourWS
+def _residual_base(env: VectorEnv, kwargs: Mapping[str, Any], gains: Mapping[str, float] | None) -> Any:
+    from fourws_gym.config import build
+    from fourws_gym.controllers import AnalyticFourWS, AnalyticGains
 
     actuators = kwargs.get("actuators", "front_rear")
     vehicle = kwargs.get("vehicle")
@@ -151,4 +154,4 @@ def _residual_base(env: VectorEnv, kwargs: Mapping[str, Any]) -> Any:
         vehicle = vehicle[0]
     if vehicle is None:
         vehicle = "4wdev" if actuators == "front_rear_yaw" else "sedan"
-    return AnalyticFourWS(vehicle, actuators)
+    return AnalyticFourWS(vehicle, actuators, build(AnalyticGains, gains, "residual_gains"))

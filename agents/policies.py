@@ -148,7 +148,7 @@ class Agent:
         base = {k: v for k, v in self.config.env_kwargs.items() if k not in drop}
         return make_vec_env(
             num_envs, {**base, **env_kwargs}, self.config.wrappers, self.config.reward,
-            self.config.residual_scale, mode,
+            self.config.residual_scale, mode, residual_gains=self.config.residual_gains,
         )
 
     def predict(
@@ -221,12 +221,14 @@ def load_policy(
             "load it with agents.policies.load_agent and evaluate it on agent.make_env(...)"
         )
     if cfg.residual_scale > 0:
-        from fourws_gym.controllers import AnalyticFourWS
+        from fourws_gym.config import build
+        from fourws_gym.controllers import AnalyticFourWS, AnalyticGains
         from fourws_gym.controllers.residual import ResidualPolicy
 
         base = AnalyticFourWS(
             vehicle or cfg.env_kwargs.get("vehicle") or "sedan",
             actuators or cfg.env_kwargs.get("actuators", "front_rear"),
+            build(AnalyticGains, cfg.residual_gains, "residual_gains"),
         )
         return ResidualPolicy(base, agent.policy, cfg.residual_scale)
     return agent.policy

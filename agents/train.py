@@ -66,6 +66,8 @@ class TrainConfig:
     :param residual_scale: 0: the agent commands the actuators; > 0: it learns a residual on
         top of AnalyticFourWS, applied action = clip(analytic + residual_scale * action, -1, 1)
         (:class:`fourws_gym.wrappers.ResidualAction`)
+    :param residual_gains: the base's AnalyticGains fields; a new residual run records the
+        defaults of its day here, so that the agent keeps the base it was trained with
     :param policy: SB3 policy class name
     :param env_kwargs: FourWSEnv constructor arguments
     :param reward: a reward replacing the default (``entry_point: "module:Class"``,
@@ -90,6 +92,7 @@ class TrainConfig:
     eval_episodes: int = 32
     symmetric: bool = True
     residual_scale: float = 0.0
+    residual_gains: dict[str, float] | None = None
     policy: str = "MlpPolicy"
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     reward: EntryPoint | None = None
@@ -169,7 +172,9 @@ def _check_env(cfg: TrainConfig, where: str) -> None:
     if "render_mode" in cfg.env_kwargs:
         raise ValueError(f"{where}: env_kwargs.render_mode is not allowed in training")
     try:
-        env = make_vec_env(1, cfg.env_kwargs, cfg.wrappers, cfg.reward, cfg.residual_scale)
+        env = make_vec_env(
+            1, cfg.env_kwargs, cfg.wrappers, cfg.reward, cfg.residual_scale, residual_gains=cfg.residual_gains
+        )
     except (TypeError, ValueError) as exc:
         what = "env_kwargs" if not (cfg.reward or cfg.wrappers) else "env_kwargs/reward/wrappers"
         raise ValueError(f"{where}: {what}: {exc}") from exc
@@ -214,7 +219,9 @@ def make_env(cfg: TrainConfig, num_envs: int, autoreset_mode: Any = None, **env_
 
     mode = AutoresetMode.NEXT_STEP if autoreset_mode is None else autoreset_mode
     kwargs = {**cfg.env_kwargs, **env_overrides}
-    return make_vec_env(num_envs, kwargs, cfg.wrappers, cfg.reward, cfg.residual_scale, mode)
+    return make_vec_env(
+        num_envs, kwargs, cfg.wrappers, cfg.reward, cfg.residual_scale, mode, residual_gains=cfg.residual_gains
+    )
 
 
 def build_env(cfg: TrainConfig, seed_offset: int = 0) -> Any:
@@ -533,6 +540,12 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{run}: no checkpoint yet; starting over in the same directory", flush=True)
         elif args.config is not None:
             cfg = load_config(args.config, overrides)
+            if cfg.residual_scale > 0 and cfg.residual_gains is None:
+                import dataclasses
+
+                from fourws_gym.controllers import AnalyticGains
+
+                cfg = dataclasses.replace(cfg, residual_gains=to_dict(AnalyticGains()))
             run = new_run_dir(cfg, args.runs_dir)
             write_config(cfg, run)
             ckpt = None

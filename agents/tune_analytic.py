@@ -2,12 +2,16 @@
 
     python -m agents.tune_analytic [--episodes 256] [--rounds 2] [--out agents/results/analytic_tuning.json]
 
-Objective: the mean per-step reward of FourWS-v0 (the same objective the agents are trained
-on) over ``--episodes`` random training episodes (scenario="random", plant randomization on,
-fixed seeds 10_000.. so that candidates are compared on the same episodes), summed over the
-two configurations the benchmark uses: the sedan with front overlay + rear steer and the
-4WDEV with overlay + rear steer + yaw moment. Coordinate search: each gain in turn over a
-grid around the current best, ``--rounds`` passes. The record (every candidate's objective,
+Objective: FourWS-v0's reward (the agents' training objective) per step of the *full*
+episode, over ``--episodes`` random training episodes (scenario="random", plant randomization
+on, fixed seeds 10_000.. so that candidates are compared on the same episodes): an episode
+that spins out earns nothing for the steps it did not drive (the per-step mean over the
+driven steps would reward an early spin), summed over the configurations the benchmark uses:
+the sedan and the 4WDEV with front overlay + rear steer, and the 4WDEV with the yaw moment
+too. Coordinate search: each gain in turn over a grid around the current best, ``--rounds``
+passes. A spin-out costs ``SPIN_PENALTY`` more per spun episode (the baseline is the
+safety yardstick: a spin is what it must not do; the reward's own termination penalty,
+10 once in a 600-step episode, barely moves a per-step mean). The record (every candidate's objective,
 time outside S_c, spin-out rate and yaw RMSE) is written as JSON; AnalyticGains' defaults are
 set from its ``best`` entry (tests/test_controllers.py checks they agree).
 """
@@ -27,19 +31,24 @@ from fourws_gym.controllers import AnalyticFourWS, AnalyticGains
 from fourws_gym.envs.vector_env import FourWSVectorEnv
 from fourws_gym.evaluation import rollout
 
-CONFIGS = (("sedan", "front_rear"), ("4wdev", "front_rear_yaw"))
+CONFIGS = (("sedan", "front_rear"), ("4wdev", "front_rear"), ("4wdev", "front_rear_yaw"))
 GRIDS: dict[str, tuple[float, ...]] = {
-    "k_yaw": (0.0, 0.2, 0.4, 0.7, 1.0, 1.5, 2.0),
+    "k_yaw": (0.0, 0.2, 0.4, 0.7, 1.0, 1.5, 2.0, 3.0),
+    "k_yaw_rear_4ws": (0.0, 0.1, 0.25, 0.5, 0.75, 1.0, 1.5),
+    "ay_slack": (0.03, 0.05, 0.1, 0.15, 0.2, 0.3, 50.0),
+    "rear_release": (0.0, 0.5, 1.0),
+    "ff_nonlinear": (0.0, 0.25, 0.5, 0.75, 1.0),
     "k_beta_rate": (0.0, 0.1, 0.3, 0.5, 0.8, 1.2),
     "k_beta": (0.0, 0.2, 0.4, 0.6, 1.0, 1.5),
     "front_margin": (0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0),
     "rear_margin": (0.4, 0.5, 0.6, 0.8, 0.9, 1.0, 1.2),
-    "yaw_margin": (0.75, 0.8, 0.85, 0.9, 0.95, 1.0),
+    "yaw_margin": (0.7, 0.75, 0.8, 0.85, 0.9, 0.95, 1.0),
     "yaw_moment_bandwidth": (0.0, 2.0, 4.0, 8.0, 12.0, 16.0),
     "front_gate": (0.0, 0.15, 0.3, 0.45, 0.6),
     "k_yaw_rear": (0.0, 0.05, 0.1, 0.2, 0.4),
 }
 SEED0 = 10_000
+SPIN_PENALTY = 10.0
 
 
 def evaluate(gains: AnalyticGains, envs: dict[tuple[str, str], FourWSVectorEnv]) -> dict[str, Any]:
@@ -49,8 +58,8 @@ def evaluate(gains: AnalyticGains, envs: dict[tuple[str, str], FourWSVectorEnv])
     for (veh, act), env in envs.items():
         ctrl = AnalyticFourWS(veh, act, gains)
         roll = rollout(ctrl, env, seed=SEED0)
-        steps = np.maximum(roll.length, 1)
-        mean_reward = float(np.mean(roll.reward.sum(axis=0) / steps))
+        full = int(round(env.episode_durations[0] / env.dt))  # random episodes: one duration
+        mean_reward = float(np.mean(roll.reward.sum(axis=0) / full))
         mask = np.arange(roll.reward.shape[0])[:, None] <= roll.length[None, :]
         mask[0] = False
         cost = roll.data["cost"]
@@ -61,7 +70,7 @@ def evaluate(gains: AnalyticGains, envs: dict[tuple[str, str], FourWSVectorEnv])
             "spin_rate": float(roll.terminated.mean()),
             "yaw_rmse": float(np.sqrt((err**2 * mask).sum() / mask.sum())),
         }
-        total += mean_reward
+        total += mean_reward - SPIN_PENALTY * float(roll.terminated.mean())
     return {"objective": total, "detail": detail}
 
 
@@ -94,7 +103,8 @@ def main(argv: list[str] | None = None) -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     record = {
         "command": "python -m agents.tune_analytic " + " ".join(argv or []),
-        "objective": "sum over configurations of the mean per-step reward on random training episodes",
+        "objective": "sum over configurations of (the reward per step of the full episode - "
+        f"{SPIN_PENALTY} x the spin-out rate) on random training episodes",
         "configurations": [f"{v}/{a}" for v, a in CONFIGS],
         "episodes_per_configuration": args.episodes,
         "seeds": f"{SEED0}..{SEED0 + args.episodes - 1}",

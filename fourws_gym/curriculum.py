@@ -36,7 +36,9 @@ CU_RAND_IZ = 8
 CU_RAND_CG = 9
 CU_RAND_C = 10
 CU_RANDOMIZE = 11  # 1: perturb the plant
-NCU = 12
+CU_P_COAST = 12
+CU_DROP_SHARE = 13
+NCU = 14
 
 
 @dataclass(frozen=True)
@@ -50,8 +52,12 @@ class Curriculum:
     steady state reaches mu g: median 1.3x, up to 4.5x (FMVSS 126's largest amplitude at
     80 km/h is about 4.2x), so most episodes push past the grip limit; random sign, start
     0.3-1.3 s. Speed uniform in ``speed_kmh``; with ``accel_probability`` an acceleration
-    window of 1-3 s at -3..2 m/s^2. Friction uniform in ``mu``; with ``mu_jump_probability``
-    a jump to a new uniform value at a uniform time. Plant randomization (when enabled):
+    window of 1-3 s at -3..2 m/s^2; with ``coast_probability`` (and no acceleration window)
+    the driver releases the throttle when the steering starts and coasts, as FMVSS 126 and
+    the NHTSA fishhook are driven. Friction uniform in ``mu``; with ``mu_jump_probability``
+    a jump at a uniform time: with ``mu_drop_share`` a drop to a value uniform between the
+    lowest friction and the current one (a wet or icy patch: the case a stability control
+    is for), else a rise to a value uniform above it. Plant randomization (when enabled):
     mass and yaw inertia x (1 +- ``randomize_mass`` / ``randomize_inertia``), CoG shifted by
     +- ``randomize_cg`` m along the wheelbase, each axle's cornering stiffness x
     (1 +- ``randomize_stiffness``), all uniform; the EKF and the observation keep the
@@ -60,7 +66,10 @@ class Curriculum:
     :param speed_kmh: (low, high) speed [km/h]
     :param mu: (low, high) friction coefficient [-]
     :param mu_jump_probability: chance of a mid-episode friction jump [-]
+    :param mu_drop_share: share of the jumps that are drops [-]
     :param accel_probability: chance of an acceleration window [-]
+    :param coast_probability: chance that the throttle is released at the start of steering
+        [-]
     :param episode_duration: episode length [s]
     :param randomize_mass: relative half-range of the mass [-]
     :param randomize_inertia: relative half-range of the yaw inertia [-]
@@ -71,7 +80,9 @@ class Curriculum:
     speed_kmh: tuple[float, float] = (30.0, 130.0)
     mu: tuple[float, float] = (0.3, 1.0)
     mu_jump_probability: float = 0.3
+    mu_drop_share: float = 0.75
     accel_probability: float = 0.2
+    coast_probability: float = 0.25
     episode_duration: float = 6.0
     randomize_mass: float = 0.15
     randomize_inertia: float = 0.15
@@ -86,7 +97,9 @@ class Curriculum:
         check_range("mu[0]", lo, 0.1, 1.5)
         check_range("mu[1]", hi, lo, 1.5)
         check_range("mu_jump_probability", self.mu_jump_probability, 0.0, 1.0)
+        check_range("mu_drop_share", self.mu_drop_share, 0.0, 1.0)
         check_range("accel_probability", self.accel_probability, 0.0, 1.0)
+        check_range("coast_probability", self.coast_probability, 0.0, 1.0)
         check_range("episode_duration", self.episode_duration, 2.5, 600.0)
         check_range("randomize_mass", self.randomize_mass, 0.0, 0.5)
         check_range("randomize_inertia", self.randomize_inertia, 0.0, 0.5)
@@ -108,6 +121,8 @@ class Curriculum:
         c[CU_RAND_CG] = self.randomize_cg
         c[CU_RAND_C] = self.randomize_stiffness
         c[CU_RANDOMIZE] = 1.0 if randomize_vehicle else 0.0
+        c[CU_P_COAST] = self.coast_probability
+        c[CU_DROP_SHARE] = self.mu_drop_share
         return c
 
 
@@ -138,7 +153,10 @@ def sample_scenario(key: np.int64, ep: np.int64, cu: np.ndarray, pn: np.ndarray,
     s[M.S_COAST] = M.NO_JUMP
     if u(3) < cu[CU_P_JUMP]:
         s[M.S_MU_T] = 1.0 + (dur - 2.0) * u(4)
-        s[M.S_MU1] = cu[CU_MU_MIN] + (cu[CU_MU_MAX] - cu[CU_MU_MIN]) * u(5)
+        if u(36) < cu[CU_DROP_SHARE]:  # a drop (the dangerous kind): uniform below mu0
+            s[M.S_MU1] = cu[CU_MU_MIN] + (mu0 - cu[CU_MU_MIN]) * u(5)
+        else:
+            s[M.S_MU1] = mu0 + (cu[CU_MU_MAX] - mu0) * u(5)
     if u(6) < cu[CU_P_ACCEL]:
         t0 = 0.5 + 2.0 * u(8)
         ta = 1.0 + 2.0 * u(9)
@@ -158,6 +176,8 @@ def sample_scenario(key: np.int64, ep: np.int64, cu: np.ndarray, pn: np.ndarray,
     amp = sign * min(level * sw_lim, math.radians(540.0))
     t_start = 0.3 + 1.0 * u(14)
     s[M.S_T0] = t_start
+    if s[M.S_AX_T1] == 0.0 and u(35) < cu[CU_P_COAST]:
+        s[M.S_COAST] = t_start
     s[M.S_AMP] = amp
     c = u(0)
     if c < 0.05:

@@ -19,7 +19,8 @@ step k): a_y,m = a_y + sigma_ay n0, r_m = r + bias + sigma_r n1, a_x,m = a_x + s
 with a per-episode gyro bias ~ N(0, gyro_bias_std^2).
 
 State rows (per vehicle): the plant ``x`` (layout X_*), the actuators ``act`` (A_*), the EKF
-estimate ``xh`` (beta, r, v_x) and covariance ``P`` (3, 3), the ECU row ``ecu`` (E_*), the
+estimate ``xh`` (beta, r, v_x, theta: the cornering-stiffness scale of the ECU's model) and
+covariance ``P`` (4, 4), the ECU row ``ecu`` (E_*), the
 plant outputs ``out`` (O_*) and the true envelope ``env`` (V_*). Configuration: the row
 ``vc`` (VC_*), built by :func:`vehicle_config` from the sensor, EKF and friction settings.
 """
@@ -33,7 +34,7 @@ import numpy as np
 from fourws_gym.physics import layout as L
 from fourws_gym.physics._jit import jit
 from fourws_gym.physics.common import axle_capacities_row, axle_loads_row, longitudinal_split
-from fourws_gym.physics.ekf import ekf_step_row
+from fourws_gym.physics.ekf import NXH, ekf_step_row
 from fourws_gym.physics.envelope import envelope_row
 from fourws_gym.physics.rng import EPISODE_DRAW, hash_normal, hash_normal_pair, hash_uniform
 from fourws_gym.physics.vehicle import outputs_row, plant_step_row
@@ -95,7 +96,9 @@ VC_MU_MODE = 14
 VC_MU_NOMINAL = 15
 VC_MU_BIAS = 16  # half-range of the relative friction-estimate bias [-]
 VC_MU_TAU = 17  # friction-estimate lag [s]
-NVC = 18
+VC_Q_THETA = 18  # EKF process noise std of the stiffness scale theta (0: fixed stiffness)
+VC_P0_THETA = 19  # EKF initial std of theta (0 when the adaptation is off)
+NVC = 20
 
 
 def vehicle_config(
@@ -123,6 +126,8 @@ def vehicle_config(
     vc[VC_Q : VC_Q + 3] = ekf.process_noise_std  # type: ignore[attr-defined]
     vc[VC_R : VC_R + 2] = ekf.measurement_noise_std  # type: ignore[attr-defined]
     vc[VC_P0 : VC_P0 + 3] = ekf.initial_std  # type: ignore[attr-defined]
+    vc[VC_Q_THETA] = ekf.stiffness_process_noise_std  # type: ignore[attr-defined]
+    vc[VC_P0_THETA] = math.sqrt(ekf.P0[3, 3])  # type: ignore[attr-defined]
     vc[VC_MU_MODE] = MU_OBSERVATION_MODES[mu_observation]
     vc[VC_MU_NOMINAL] = mu_nominal
     vc[VC_MU_BIAS] = mu_bias
@@ -135,14 +140,15 @@ def instrumented_scratch(
     vc: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Work arrays of :func:`instrumented_step_row`: (unow, A, Pp, T, q, r) with the EKF's Q
-    and R diagonals in q and r."""
-    qd = np.empty(3)
+    (4: beta, r, v_x, theta) and R diagonals in q and r."""
+    qd = np.empty(NXH)
     rd = np.empty(2)
     for j in range(3):
         qd[j] = vc[VC_Q + j] * vc[VC_Q + j]
+    qd[3] = vc[VC_Q_THETA] * vc[VC_Q_THETA]
     for j in range(2):
         rd[j] = vc[VC_R + j] * vc[VC_R + j]
-    return np.empty(4), np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)), qd, rd
+    return np.empty(4), np.empty((NXH, NXH)), np.empty((NXH, NXH)), np.empty((NXH, NXH)), qd, rd
 
 
 @jit(inline="always")
@@ -174,8 +180,9 @@ def instrumented_reset_row(
     p: np.ndarray, pn: np.ndarray, vc: np.ndarray, key: np.int64, episode: np.int64,
 ) -> None:
     """Start an episode: the plant state ``x`` must be set by the caller (speed, position);
-    the actuators start at zero, the EKF at (0, 0, v_x) with covariance P0, the per-episode
-    sensor biases are drawn, and outputs, measurements and the true envelope are filled.
+    the actuators start at zero, the EKF at (0, 0, v_x, theta = 1) with covariance P0, the
+    per-episode sensor biases are drawn, and outputs, measurements and the true envelope
+    are filled.
 
     :param df_base: front road-wheel angle before the overlay [rad]
     :param vt: target speed [m/s] and ``ap`` target acceleration [m/s^2] of the speed
@@ -187,10 +194,13 @@ def instrumented_reset_row(
     xh[0] = 0.0
     xh[1] = 0.0
     xh[2] = x[L.X_VX]
-    for a in range(3):
-        for b in range(3):
+    xh[3] = 1.0
+    for a in range(NXH):
+        for b in range(NXH):
             P[a, b] = 0.0
+    for a in range(3):
         P[a, a] = vc[VC_P0 + a] * vc[VC_P0 + a]
+    P[3, 3] = vc[VC_P0_THETA] * vc[VC_P0_THETA]
     for j in range(NE):
         ecu[j] = 0.0
     ecu[E_GYRO_BIAS] = vc[VC_GYRO_BIAS] * hash_normal(key, episode, EPISODE_DRAW, CH_GYRO_BIAS)

@@ -41,6 +41,8 @@ __all__ = [
     "SpeedProfile",
     "SteeringProfile",
     "constant_steer",
+    "csv_column",
+    "fishhook",
     "iso3888_2_path",
     "multisine",
     "path_following",
@@ -48,6 +50,7 @@ __all__ = [
     "sine_steer",
     "sine_with_dwell",
     "single_sine",
+    "slalom_path",
     "step_steer",
     "table_steer",
     "table_steer_from_csv",
@@ -278,11 +281,11 @@ def table_steer_from_csv(path: str | Path, dt: float = 0.01) -> SteeringProfile:
         if "t_s" not in cols or "steering_wheel_deg" not in cols:
             raise ValueError(f"{path}: needs columns t_s and steering_wheel_deg, got {cols}")
         rows = list(reader)
-    t, y = (_csv_column(path, rows, c) for c in ("t_s", "steering_wheel_deg"))
+    t, y = (csv_column(path, rows, c) for c in ("t_s", "steering_wheel_deg"))
     return table_steer(t, y, dt)
 
 
-def _csv_column(path: Path, rows: list[dict[str, str | None]], col: str) -> np.ndarray:
+def csv_column(path: Path, rows: list[dict[str, str | None]], col: str) -> np.ndarray:
     """Column ``col`` of CSV rows as floats; ``ValueError`` naming the file, the line and the
     field for a missing or non-numeric value."""
     out = np.empty(len(rows))
@@ -295,6 +298,55 @@ def _csv_column(path: Path, rows: list[dict[str, str | None]], col: str) -> np.n
         except ValueError:
             raise ValueError(f"{path}: line {k + 2}: {col}={v!r} is not a number") from None
     return out
+
+
+def fishhook(
+    amplitude_deg: float, rate_deg_s: float = 720.0, dwell_s: float = 0.25, t0: float = 0.5,
+    hold_s: float = 3.0, dt: float = 0.01,
+) -> SteeringProfile:
+    """NHTSA fishhook (Fishhook 1a of the rollover-resistance rating, 49 CFR 575.105 and
+    NHTSA's test report DOT HS 809 513): steer at ``rate_deg_s`` to ``amplitude_deg`` (6.5 A in
+    the standard, A the steering-wheel angle for 0.3 g from the slowly increasing steer test),
+    hold for ``dwell_s``, reverse at the same rate to -amplitude, hold ``hold_s``, return to 0.
+    The standard sets the dwell by the roll-rate peak (our 3-DOF model has no roll: a fixed
+    0.25 s, its typical value).
+
+    :param amplitude_deg: steering-wheel amplitude [deg]
+    :param rate_deg_s: steering rate [deg/s]
+    :param dwell_s: hold at the first peak [s]
+    :param t0: start [s]
+    :param hold_s: hold at the reversed peak [s]
+    :param dt: table spacing [s]
+    """
+    check_range("rate_deg_s", rate_deg_s, 1.0, 5000.0)
+    check_range("dwell_s", dwell_s, 0.0, 10.0)
+    check_range("hold_s", hold_s, 0.0, 60.0)
+    ramp = abs(amplitude_deg) / rate_deg_s
+    knots_t = [0.0, t0, t0 + ramp, t0 + ramp + dwell_s, t0 + 3.0 * ramp + dwell_s,
+               t0 + 3.0 * ramp + dwell_s + hold_s, t0 + 4.0 * ramp + dwell_s + hold_s]
+    knots_y = [0.0, 0.0, amplitude_deg, amplitude_deg, -amplitude_deg, -amplitude_deg, 0.0]
+    t = np.arange(0.0, knots_t[-1] + dt, dt)
+    return table_steer(t, np.interp(t, knots_t, knots_y), dt)
+
+
+def slalom_path(
+    cone_spacing_m: float = 18.0, amplitude_m: float = 1.0, n_cones: int = 8, lead_in_m: float = 20.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Centerline of a slalom through ``n_cones`` cones ``cone_spacing_m`` apart: after a
+    straight lead-in, y = A sin(pi (x - lead_in) / spacing) (one half-period per cone gap,
+    faded in and out over one gap), then straight. Peak lateral acceleration to follow it at
+    speed v: about v^2 A (pi / spacing)^2.
+
+    :return: (x [m], y [m]) samples every 0.25 m
+    """
+    check_range("cone_spacing_m", cone_spacing_m, 2.0, 200.0)
+    check_range("amplitude_m", amplitude_m, 0.0, 20.0)
+    length = (n_cones + 1) * cone_spacing_m
+    x = np.arange(0.0, lead_in_m + length + 40.0 + 1e-9, 0.25)
+    s = x - lead_in_m
+    fade = np.clip(np.minimum(s, length - s) / cone_spacing_m, 0.0, 1.0)
+    y = np.where((s > 0) & (s < length), amplitude_m * fade * np.sin(np.pi * s / cone_spacing_m), 0.0)
+    return x, y
 
 
 def path_following(

@@ -321,7 +321,10 @@ class SensorParams:
 
 @dataclass(frozen=True)
 class EKFParams:
-    """Extended Kalman Filter tuning (seed 000 §2): x = [beta, r, v_x], z = [a_y, r].
+    """Extended Kalman Filter tuning (seed 000 §2, with an adaptive cornering stiffness):
+    x = [beta, r, v_x, theta], z = [a_y, r]; theta scales both axles' cornering stiffness of
+    the filter's nominal model (1 at the start of an episode, a random walk, kept in
+    [0.5, 1.5]).
 
     Q and R are diagonal; the values are standard deviations per filter step (Q) and per
     measurement (R).
@@ -329,11 +332,17 @@ class EKFParams:
     :param process_noise_std: per-step process noise of (beta [rad], r [rad/s], v_x [m/s])
     :param measurement_noise_std: measurement noise of (a_y [m/s^2], r [rad/s])
     :param initial_std: initial estimate standard deviation of (beta, r, v_x)
+    :param stiffness_process_noise_std: per-step random-walk noise of theta [-]; 0 turns the
+        adaptation off: theta stays 1 and the filter is the fixed-stiffness one exactly
+        (``stiffness_initial_std`` is then not used)
+    :param stiffness_initial_std: initial standard deviation of theta [-]
     """
 
     process_noise_std: tuple[float, float, float] = (2.0e-3, 5.0e-3, 2.0e-2)
     measurement_noise_std: tuple[float, float] = (0.1, 0.005)
     initial_std: tuple[float, float, float] = (1.0e-2, 1.0e-2, 0.1)
+    stiffness_process_noise_std: float = 2.0e-3
+    stiffness_initial_std: float = 0.1
 
     def __post_init__(self) -> None:
         for name, values, n in (
@@ -345,11 +354,18 @@ class EKFParams:
                 raise ValueError(f"{name}={values!r} must have {n} entries")
             for i, v in enumerate(values):
                 check_range(f"{name}[{i}]", float(v), 0.0, 100.0, low_inclusive=False)
+        check_range("stiffness_process_noise_std", self.stiffness_process_noise_std, 0.0, 0.1)
+        check_range("stiffness_initial_std", self.stiffness_initial_std, 0.0, 1.0)
+
+    @property
+    def adaptive_stiffness(self) -> bool:
+        """Whether the filter estimates theta (``stiffness_process_noise_std`` > 0)."""
+        return self.stiffness_process_noise_std > 0.0
 
     @property
     def Q(self) -> np.ndarray:
-        """Process noise covariance (3x3)."""
-        return np.diag(np.square(self.process_noise_std))
+        """Process noise covariance (4x4; beta, r, v_x, theta)."""
+        return np.diag(np.square([*self.process_noise_std, self.stiffness_process_noise_std]))
 
     @property
     def R(self) -> np.ndarray:
@@ -358,8 +374,9 @@ class EKFParams:
 
     @property
     def P0(self) -> np.ndarray:
-        """Initial covariance (3x3)."""
-        return np.diag(np.square(self.initial_std))
+        """Initial covariance (4x4; theta's variance 0 when the adaptation is off)."""
+        s_theta = self.stiffness_initial_std if self.adaptive_stiffness else 0.0
+        return np.diag(np.square([*self.initial_std, s_theta]))
 
 
 _VEHICLE_CACHE: dict[tuple[str, int, int], VehicleParams] = {}

@@ -1,4 +1,5 @@
-"""agents.benchmark on a tiny suite; goal logic; FMVSS 126 criteria; shipped agents."""
+"""agents.benchmark: a tiny suite, a user's car and maneuver, goal logic, FMVSS 126 criteria and
+series, the baseline's goals over 10 seeds, shipped agents."""
 
 from __future__ import annotations
 
@@ -8,42 +9,51 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
-from agents.benchmark import PRETRAINED, evaluate_goals, main
+import fourws_gym as fw
+from agents.benchmark import PRETRAINED, main
 from agents.policies import load_policy
+from agents.report import baseline_goals, evaluate_goals
+from fourws_gym.config import to_dict
 from fourws_gym.envs import FourWSVectorEnv
-from fourws_gym.evaluation import fmvss126_criteria, rollout
+from fourws_gym.evaluation import evaluate, evaluate_fmvss126_series, fmvss126_criteria, rollout
+from fourws_gym.scenarios import EVALUATION_SCENARIOS, FRICTION_DROP_SCENARIOS, load_maneuver, slowly_increasing_steer
 
 
 def test_tiny_benchmark_writes_report_results_and_figures(tmp_path: Path) -> None:
     import jsonschema
+
     out = tmp_path / "bench"
     rc = main(
         [
             "--out",
             str(out),
             "--seeds",
-            "1",
-            "--scenarios",
+            "2",
+            "--scenario",
             "iso7401_step",
+            "--scenario",
             "fmvss126_swd",
-            "--vehicles",
+            "--vehicle",
             "sedan",
             "--no-track",
             "--no-demo",
+            "--no-series",
         ]
     )
     assert rc == 0
     results = json.loads((out / "results.json").read_text())
-    schema = json.loads((out / "results.schema.json").read_text())
-    jsonschema.validate(results, schema)
+    jsonschema.validate(results, json.loads((out / "results.schema.json").read_text()))
     names = {c["name"] for c in results["controllers"]}
-    assert {"PassiveFWS", "AnalyticFourWS"} <= names
+    assert {"PassiveFWS", "AnalyticFourWS", "AnalyticFourWS-v1"} <= names
     shipped = sorted(d.name for d in PRETRAINED.iterdir() if (d / "model.zip").exists())
     assert shipped and set(shipped) <= names  # the shipped agents load and run
     rows = {(r["controller"], r["scenario"]): r for r in results["results"]}
     assert rows[("AnalyticFourWS", "fmvss126_swd")]["fmvss126"] is not None
     assert rows[("AnalyticFourWS", "iso7401_step")]["metrics"]["fmvss126_pass"] is None
+    assert rows[("AnalyticFourWS", "iso7401_step")]["metrics"]["n"] == 2
+    assert "/work" not in (out / "results.json").read_text() and str(tmp_path) not in json.dumps(results["controllers"])
     for agent in shipped:
         assert set(results["goals"][agent]["sedan"]) == {
             "time_outside",
@@ -55,15 +65,86 @@ def test_tiny_benchmark_writes_report_results_and_figures(tmp_path: Path) -> Non
         }
     report = (out / "report.md").read_text()
     assert "## sedan (trained)" in report and "### fmvss126_swd" in report and "**" in report
+    assert "A measured [deg]" in report
     pngs = list((out / "figures").glob("*.png"))
     assert len(pngs) == 2 * 3  # phase portrait + time history per maneuver (incl. straight)
     assert all(p.stat().st_size > 10_000 for p in pngs)
 
 
+def test_benchmark_takes_a_users_vehicle_and_maneuver_files(tmp_path: Path) -> None:
+    """`--vehicle my_car.yaml --scenario my_maneuver.csv` on a car the project does not ship."""
+    car = fw.load_vehicle("sedan").with_changes(
+        name="my_car",
+        mass=1800.0,
+        yaw_inertia=3100.0,
+        cg_to_front_axle=1.35,
+        cg_to_rear_axle=1.55,
+        tire={"cornering_stiffness_front": 1.2e5, "cornering_stiffness_rear": 1.5e5},
+    )
+    (tmp_path / "my_car.yaml").write_text(yaml.safe_dump(to_dict(car)))
+    t = np.linspace(0.0, 4.0, 81)
+    steer = np.where(t < 0.5, 0.0, 90.0 * np.sin(2 * np.pi * 0.6 * (t - 0.5)) * (t < 0.5 + 1 / 0.6))
+    (tmp_path / "my_maneuver.csv").write_text(
+        "t_s,steering_wheel_deg,speed_kmh,mu\n" + "".join(f"{a:.3f},{b:.4f},90,0.8\n" for a, b in zip(t, steer))
+    )
+    (tmp_path / "dwell.yaml").write_text(
+        "name: my_dwell\nduration: 5.0\nspeed_kmh: 70.0\ncoast_from: 0.5\nmu: 0.9\n"
+        "steering: {kind: sine_with_dwell, amplitude_deg: 120.0, freq_hz: 0.7, dwell_s: 0.5, t0: 0.5}\n"
+    )
+    out = tmp_path / "bench"
+    rc = main(
+        [
+            "--out",
+            str(out),
+            "--seeds",
+            "2",
+            "--vehicle",
+            str(tmp_path / "my_car.yaml"),
+            "--scenario",
+            str(tmp_path / "my_maneuver.csv"),
+            "--scenario",
+            str(tmp_path / "dwell.yaml"),
+            "--no-shipped",
+            "--no-track",
+            "--no-demo",
+            "--no-figures",
+        ]
+    )
+    assert rc == 0
+    results = json.loads((out / "results.json").read_text())
+    assert results["vehicles"] == {"my_car": "unseen"} and results["scenarios"] == ["my_maneuver", "my_dwell"]
+    rows = {(r["controller"], r["scenario"]): r["metrics"] for r in results["results"]}
+    assert rows[("AnalyticFourWS", "my_maneuver")]["n"] == 2
+    assert rows[("AnalyticFourWS", "my_dwell")]["fmvss126_pass"] is not None  # a sine with dwell
+    assert results["sis"]["my_car"]["a_deg"] > 0
+    # and the same numbers come out of the public evaluation function
+    res = evaluate(fw.AnalyticFourWS(car), car, [load_maneuver(tmp_path / "my_maneuver.csv")], seeds=range(2))
+    assert res["my_maneuver"].metrics["time_outside"] == pytest.approx(
+        rows[("AnalyticFourWS", "my_maneuver")]["time_outside"]
+    )
+    # bad input: a clear error, exit code 2
+    assert main(["--out", str(out), "--vehicle", str(tmp_path / "nope.yaml"), "--no-shipped"]) == 2
+    (tmp_path / "bad.yaml").write_text("duration: 5\nspeed_kmh: 80\nsteering: {kind: wiggle}\n")
+    with pytest.raises(ValueError, match="steering must be a mapping with kind one of"):
+        load_maneuver(tmp_path / "bad.yaml")
+
+
+def test_measured_fmvss126_amplitude() -> None:
+    """A from the slowly increasing steer test is larger than the linear model's (the tires'
+    secant stiffness at 0.1-0.375 g is below C), the 12-19 % the standard's way gives."""
+    for name in ("sedan", "4wdev"):
+        sis = slowly_increasing_steer(fw.load_vehicle(name))
+        assert 1.05 < sis.a_deg / sis.a_linear_deg < 1.25
+        assert sis.a_left_deg == pytest.approx(sis.a_right_deg, rel=1e-6)  # symmetric car
+        assert sis.max_ay_g >= 0.49
+
+
 def _table(agent: dict, ref: dict) -> dict:  # type: ignore[type-arg]
     base = {
         "time_outside": 0.0,
-        "spin_out": False,
+        "n": 10,
+        "n_spun": 0,
+        "n_steady": 10,
         "yaw_rmse": 0.01,
         "max_abs_beta_deg": 1.0,
         "steady_state_yaw_error": 0.0,
@@ -88,7 +169,7 @@ def test_goal_criteria_pass_and_fail_as_specified() -> None:
         "trained",
         _table(
             {
-                "a": {"time_outside": 0.06, "yaw_rmse": 0.012, "max_abs_beta_deg": 2.5},
+                "a": {"time_outside": 0.06, "yaw_rmse": 0.012, "max_abs_beta_deg": 2.5, "n_spun": 1},
                 "iso7401_step": {"steady_state_yaw_error": -0.12},
                 "straight": {"yaw_drift_deg_s": 0.3},
             },
@@ -101,7 +182,7 @@ def test_goal_criteria_pass_and_fail_as_specified() -> None:
     assert not bad["max_sideslip"]["pass"]  # 2.5 > 1 + 1 deg
     assert not bad["steady_state_yaw"]["pass"]  # cancels 12 % of the driver's demand
     assert not bad["straight_drift"]["pass"]
-    # on the unseen vehicle every tolerance is 1.5x wider
+    assert not bad["no_spin_out"]["pass"] and "a (1/10)" in bad["no_spin_out"]["detail"]
     unseen = evaluate_goals(
         "agent",
         "sedan",
@@ -113,6 +194,19 @@ def test_goal_criteria_pass_and_fail_as_specified() -> None:
         suite,
     )
     assert unseen["time_outside"]["pass"] and unseen["max_sideslip"]["pass"] and unseen["straight_drift"]["pass"]
+
+
+def test_honest_metrics_count_a_spin_as_outside_to_the_end() -> None:
+    """The time outside S_c is a share of the whole maneuver: a run that spins out early
+    cannot score better than one that survives."""
+    from fourws_gym.evaluation import episode_metrics
+
+    ep = {k: np.zeros(101) for k in ("yaw_rate", "yaw_rate_ref", "beta", "Fyr", "delta_r", "reward")}
+    ep.update({"cost": np.r_[np.zeros(80), np.ones(21)], "alpha_r_sat": np.ones(101), "yaw_rate_max": np.ones(101)})
+    spun = episode_metrics(ep, True, 0.01, duration_steps=500)
+    assert spun.time_outside == pytest.approx((21 + 400) / 500)
+    survived = episode_metrics(ep, False, 0.01, duration_steps=100)
+    assert survived.time_outside == pytest.approx(21 / 100)
 
 
 def test_fmvss126_criteria_on_synthetic_yaw_histories() -> None:
@@ -128,7 +222,35 @@ def test_fmvss126_criteria_on_synthetic_yaw_histories() -> None:
     assert not fmvss126_criteria(slow, 0.5)["pass"]
     short = {**ep, "y": np.zeros_like(t)}
     assert not fmvss126_criteria(short, 0.5)["pass"]
+    assert fmvss126_criteria(short, 0.5, responsiveness=False)["pass"]  # below 5 A
+    mirrored = {"t": t, "yaw_rate": -r, "y": -ep["y"]}
+    assert fmvss126_criteria(mirrored, 0.5, direction=-1.0)["pass"]  # right first
     assert math.isnan(fmvss126_criteria(ep, 0.5, terminated=True)["ratio_1_00"])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("vehicle", ["sedan", "4wdev"])
+def test_analytic_baseline_goals_over_ten_seeds(vehicle: str) -> None:
+    """AnalyticFourWS does not spin on the friction-drop cases over 10 seeds, and on the whole
+    suite it never spins and is never worse than PassiveFWS on time outside S_c and max
+    |beta| (ties within 2 % + 0.5 points / 0.05 deg); it beats the first release on the
+    friction drops; and it passes the whole FMVSS 126 series."""
+    seeds = range(10)
+    cases = [*EVALUATION_SCENARIOS, "straight"]
+    table = {}
+    for name, ctrl in (
+        ("AnalyticFourWS", fw.AnalyticFourWS(vehicle)),
+        ("PassiveFWS", fw.PassiveFWS(vehicle)),
+        ("AnalyticFourWS-v1", fw.AnalyticFourWS(vehicle, gains=fw.AnalyticGains.v1())),
+    ):
+        for scen, r in evaluate(ctrl, vehicle, cases, seeds=seeds).items():
+            table[(name, vehicle, scen)] = r.metrics
+    for scen in FRICTION_DROP_SCENARIOS:
+        assert table[("AnalyticFourWS", vehicle, scen)]["n_spun"] == 0, scen
+    goals = baseline_goals(vehicle, table, list(EVALUATION_SCENARIOS), FRICTION_DROP_SCENARIOS)
+    failed = [r for r in goals["rows"] if not r["pass"]]
+    assert not failed, failed
+    assert evaluate_fmvss126_series(fw.AnalyticFourWS(vehicle), vehicle)["pass"]
 
 
 @pytest.mark.parametrize("agent", sorted(d.name for d in PRETRAINED.iterdir() if (d / "model.zip").exists()))

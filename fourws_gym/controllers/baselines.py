@@ -25,7 +25,8 @@ import numpy as np
 from fourws_gym.config import check_choice, check_range
 from fourws_gym.params import VehicleParams, load_vehicle
 from fourws_gym.physics import layout as L
-from fourws_gym.physics.common import GRAVITY, alpha_sat_array, axle_loads_array
+from fourws_gym.physics.common import GRAVITY, alpha_sat_array, axle_loads_array, lateral_capacity_array
+from fourws_gym.physics.tires import brush_slip_for_force, unitire_slip_for_force
 from fourws_gym.spec import ACTUATOR_MODES, action_limits, decode_observation
 
 __all__ = [
@@ -108,7 +109,7 @@ class PassiveFWS(_ObsController):
 
 
 def critical_speeds(vehicle: VehicleParams, threshold: float = 0.05) -> tuple[float, float]:
-    """The two critical speeds of the mode switching [m/s].
+    """The two critical speeds of the mode switching, (v_low, v_high) [m/s].
 
     The zero-sideslip ratio k(v) = (-b + a m v^2/(C_r l)) / (a + b m v^2/(C_f l)) rises
     monotonically through zero at v_0 = sqrt(C_r b l / (a m)). v_low and v_high are where
@@ -140,16 +141,16 @@ def _zero_sideslip_ratio(v: np.ndarray, veh: VehicleParams) -> np.ndarray:
     return (-b + a * m * v * v / (cr * l)) / (a + b * m * v * v / (cf * l))
 
 
-def mode_weight(v: np.ndarray | float, v_low: float, v_high: float) -> np.ndarray:
-    """Mode weight of the dual-critical-speed switching: 1 below ``v_low`` (counter-phase)
-    and above ``v_high`` (in-phase), a cosine fade to 0 at the midpoint between them (at
-    ``v_low`` itself when ``v_high`` is infinite: no in-phase mode)."""
-    v = np.asarray(v, dtype=np.float64)
-    v0 = 0.5 * (v_low + v_high) if math.isfinite(v_high) else v_low
-    below = np.clip((v0 - v) / max(v0 - v_low, 1.0e-6), 0.0, 1.0)
+def mode_weight(v_mps: np.ndarray | float, v_low_mps: float, v_high_mps: float) -> np.ndarray:
+    """Mode weight of the dual-critical-speed switching: 1 below ``v_low_mps`` (counter-phase)
+    and above ``v_high_mps`` (in-phase), a cosine fade to 0 at the midpoint between them (at
+    ``v_low_mps`` itself when ``v_high_mps`` is infinite: no in-phase mode)."""
+    v_mps = np.asarray(v_mps, dtype=np.float64)
+    v0 = 0.5 * (v_low_mps + v_high_mps) if math.isfinite(v_high_mps) else v_low_mps
+    below = np.clip((v0 - v_mps) / max(v0 - v_low_mps, 1.0e-6), 0.0, 1.0)
     above = (
-        np.clip((v - v0) / max(v_high - v0, 1.0e-6), 0.0, 1.0)
-        if math.isfinite(v_high) else np.zeros_like(v)
+        np.clip((v_mps - v0) / max(v_high_mps - v0, 1.0e-6), 0.0, 1.0)
+        if math.isfinite(v_high_mps) else np.zeros_like(v_mps)
     )
     s = np.maximum(below, above)
     return 0.5 - 0.5 * np.cos(np.pi * s)
@@ -190,27 +191,45 @@ class DualSpeedFeedforward(_ObsController):
 class AnalyticGains:
     """Gains of :class:`AnalyticFourWS` (defaults tuned on the training distribution by
     ``python -m agents.tune_analytic``; its record is agents/results/analytic_tuning.json).
+    :meth:`v1` gives the first release's law and gains (for comparisons).
 
     :param k_yaw: front-overlay yaw-rate feedback [rad of road-wheel angle per rad/s]
     :param k_yaw_rear: rear-steer yaw-rate feedback (rear-only mode) [rad per rad/s]
+    :param k_yaw_rear_4ws: rear-steer yaw-rate feedback when the overlay is there too
+        [rad per rad/s]: in-phase rear steer when the car yaws more than r_des
     :param k_beta_rate: rear-steer sideslip-rate feedback on -(a_y / v - r) [rad per rad/s]
     :param k_beta: rear-steer sideslip feedback on -beta_hat [rad per rad]
     :param front_margin: share of alpha_f,sat the front slip is kept within
     :param rear_margin: share of alpha_r,sat the rear steer may push the rear slip to
+    :param rear_release: 0: zero rear steer is always allowed by the rear limit (the first
+        release's rule); 1: the rear slip is held within rear_margin alpha_r,sat also when
+        that needs counter-steer of the rear (with rear_margin >= 1 the rear keeps its full
+        force); between: a blend
     :param yaw_margin: share of r_max the yaw-rate target is saturated at
+    :param ay_slack: the yaw-rate target is also bounded by what the tires deliver now,
+        (|a_y,measured| + ay_slack mu g) / v: a friction drop shows in a_y at once, long
+        before the friction estimate follows (50: off)
+    :param ff_nonlinear: 0: the feedforward's axle slips from the linear tire (F / C); 1: from
+        the brush tire at the estimated loads and the given friction (right at the limit,
+        where the secant stiffness falls and zero sideslip needs in-phase rear steer); between:
+        a blend
     :param yaw_moment_bandwidth: yaw-moment feedback I_z w (r_des - r) [rad/s]
     :param front_gate: front utilization where the yaw moment starts to take over [-]
     :param threshold: |k| at the critical speeds of the feedforward
     """
 
-    k_yaw: float = 2.0
+    k_yaw: float = 1.0
     k_yaw_rear: float = 0.1
-    k_beta_rate: float = 0.1
-    k_beta: float = 0.0
-    front_margin: float = 0.7
+    k_yaw_rear_4ws: float = 0.5
+    k_beta_rate: float = 0.5
+    k_beta: float = 1.0
+    front_margin: float = 0.8
     rear_margin: float = 1.2
+    rear_release: float = 0.0
     yaw_margin: float = 0.95
-    yaw_moment_bandwidth: float = 16.0
+    ay_slack: float = 0.2
+    ff_nonlinear: float = 1.0
+    yaw_moment_bandwidth: float = 8.0
     front_gate: float = 0.0
     threshold: float = 0.05
 
@@ -219,9 +238,21 @@ class AnalyticGains:
             check_range(f.name, getattr(self, f.name), 0.0, 50.0)
         check_range("front_margin", self.front_margin, 0.1, 1.5)
         check_range("rear_margin", self.rear_margin, 0.1, 1.5)
+        check_range("rear_release", self.rear_release, 0.0, 1.0)
+        check_range("ff_nonlinear", self.ff_nonlinear, 0.0, 1.0)
         check_range("yaw_margin", self.yaw_margin, 0.1, 1.5)
         check_range("front_gate", self.front_gate, 0.0, 1.0)
         check_range("threshold", self.threshold, 0.0, 0.5, low_inclusive=False)
+
+    @classmethod
+    def v1(cls) -> AnalyticGains:
+        """The first release's AnalyticFourWS (fourws-gym 0.1): no rear yaw feedback with the
+        overlay, the zero-rear-steer rule, no a_y bound on the yaw target."""
+        return cls(
+            k_yaw=2.0, k_yaw_rear=0.1, k_yaw_rear_4ws=0.0, k_beta_rate=0.1, k_beta=0.0, front_margin=0.7,
+            rear_margin=1.2, rear_release=0.0, yaw_margin=0.95, ay_slack=50.0, ff_nonlinear=0.0,
+            yaw_moment_bandwidth=16.0, front_gate=0.0, threshold=0.05,
+        )
 
 
 class AnalyticFourWS(DualSpeedFeedforward):
@@ -231,7 +262,11 @@ class AnalyticFourWS(DualSpeedFeedforward):
     delta_f and alpha_r = beta - b r / v - delta_r, S_c lines L1-L6 (seed 000 §4). Estimates
     come from the observation (EKF beta_hat, r_hat, vx_hat; measured a_y and r; given mu).
 
-    1. Target: r_des = clip(r_ref, +-yaw_margin mu g / v) (L1/L2 with a margin).
+    1. Target: r_des = clip(r_ref, +-yaw_margin mu g / v) (L1/L2 with a margin), and also
+       within +-(|a_y,m| + ay_slack mu g) / v: the yaw rate the tires can hold is set by the
+       lateral acceleration they deliver (a_y = v (beta' + r)); after a friction drop a_y
+       falls at once while the given mu follows 0.3 s later, so this bound stops the yaw
+       target from asking for grip that is gone (van Zanten's ESP bounds r by a_y / v).
     2. Feedforward, zero-sideslip model matching: the steady state of the linear model with
        both steer inputs reaches (beta, r) = (0, r_des) for
 
@@ -239,7 +274,15 @@ class AnalyticFourWS(DualSpeedFeedforward):
 
        (their ratio is the zero-sideslip ratio k(v) of :class:`DualSpeedFeedforward`, so at the
        driver's linear yaw demand this is that feedforward with the yaw gain of the FWS
-       reference kept). Both are weighted by the dual-critical-speed mode weight w(v)
+       reference kept). In general form: with beta = 0 the steady state needs the axle
+       forces F_yf = m v r_des b / l, F_yr = m v r_des a / l, so delta_f* = a r_des / v -
+       alpha_f(F_yf) and delta_r* = -b r_des / v - alpha_r(F_yr), with alpha(F) = -F / C for
+       the linear tire (the formulas above) or, with ``ff_nonlinear``, the inverse of the
+       vehicle's tire curve (brush: :func:`~fourws_gym.physics.tires.brush_slip_for_force`;
+       UniTire's pure lateral slip) at the estimated axle capacities: at the limit the secant
+       stiffness falls and zero sideslip
+       needs in-phase rear steer where the linear formula asks for counter-phase. Both are
+       weighted by the dual-critical-speed mode weight w(v)
        (counter-phase below v_low, in-phase above v_high, FWS between); the overlay is
        delta_f* - delta_f,driver. The counter-phase rear part fades out as the front
        utilization |alpha_f / alpha_f,sat| rises past ``front_gate``: counter-phase rear
@@ -247,7 +290,10 @@ class AnalyticFourWS(DualSpeedFeedforward):
     3. Yaw-rate feedback on the front overlay, delta_f += k_yaw (r_des - r_hat). It is the
        model-matching choice: in the linear model the front angle is the input with the
        larger yaw authority, and it is the one that must *decrease* when the car yaws more
-       than the road allows (rear-only mode: delta_r -= k_yaw_rear (r_des - r_hat)).
+       than the road allows. With a saturated front (the overlay's +-3 deg cannot take the
+       front slip back), the rear must help: delta_r -= k_yaw_rear_4ws (r_des - r_hat), in-phase
+       rear steer when the car over-rotates, which loads the rear tires before they slide
+       (rear-only mode: delta_r -= k_yaw_rear (r_des - r_hat)).
     4. Sideslip-rate feedback on the rear steer, delta_r += k_beta_rate (r_m - a_y,m / v) +
        k_beta (-beta_hat): beta' = a_y / v - r < 0 in a left turn means the car rotates faster
        than it turns (oversteer); in-phase rear steer raises the rear lateral force and
@@ -257,9 +303,13 @@ class AnalyticFourWS(DualSpeedFeedforward):
     5. Envelope-aware limits: the front angle is clipped to beta_hat + a r_hat / v +-
        front_margin alpha_f,sat (L3/L4): beyond saturation more front steer adds slip but no
        force, so the driver's excess steer is taken back by the overlay. The rear steer may
-       not push the rear slip past rear_margin alpha_r,sat (L5/L6), but the limit never
-       forces a rear angle of its own (zero rear steer is always allowed): steering the rear
-       out of saturation would trade away rear force and spin the car. Saturation angles are
+       not push the rear slip past rear_margin alpha_r,sat (L5/L6). With ``rear_release`` 0
+       the limit never forces a rear angle of its own (zero rear steer is always allowed;
+       the first release's rule: steering the rear out of saturation *below* alpha_r,sat
+       would trade away rear force); with 1 the rear slip is held within rear_margin
+       alpha_r,sat also when that needs counter-steer of the rear: past alpha_r,sat the brush
+       force is flat, so with rear_margin >= 1 nothing is lost and the car stays in S_c.
+       Saturation angles are
        estimated from the nominal loads, the measured a_x and the given mu.
     6. Yaw moment (4WDEV, seed 001's lateral-force-saturation pre-judgement): as the front
        approaches saturation (gate from ``front_gate`` to 1), M_z = I_z w (r_des - r_hat)
@@ -298,42 +348,88 @@ class AnalyticFourWS(DualSpeedFeedforward):
             alpha_sat_array(fzr, (1.0 - split) * fx, mu, v.tire.cornering_stiffness_rear),
         )
 
-    def _commands(self, d: dict[str, np.ndarray]) -> np.ndarray:
+    def yaw_target(self, r_ref: np.ndarray, v: np.ndarray, mu: np.ndarray, ay_m: np.ndarray) -> np.ndarray:
+        """Step 1: r_des, the driver's r_ref bounded by yaw_margin mu g / v and by
+        (|a_y,m| + ay_slack mu g) / v [rad/s]."""
+        g = self.gains
+        r_cap = np.minimum(g.yaw_margin * mu * GRAVITY / v, (np.abs(ay_m) + g.ay_slack * mu * GRAVITY) / v)
+        return np.clip(r_ref, -r_cap, r_cap)
+
+    def _ff_slips(
+        self, r_des: np.ndarray, v: np.ndarray, mu: np.ndarray, ax: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The axle slip angles (alpha_f, alpha_r) [rad] of the zero-sideslip steady state of
+        r_des: linear, brush, or their ``ff_nonlinear`` blend."""
         g, veh = self.gains, self.vehicle
-        a, b, iz = veh.cg_to_front_axle, veh.cg_to_rear_axle, veh.yaw_inertia
-        m, l = veh.mass, veh.wheelbase
+        a, b, m, l = veh.cg_to_front_axle, veh.cg_to_rear_axle, veh.mass, veh.wheelbase
         cf, cr = veh.tire.cornering_stiffness_front, veh.tire.cornering_stiffness_rear
-        beta, r, v, dfd, mu = d["beta"], d["r"], d["vx"], d["dfd"], d["mu"]
-        rmax = mu * GRAVITY / v
-        r_des = np.clip(d["r_ref"], -g.yaw_margin * rmax, g.yaw_margin * rmax)
-        afs, ars = self._saturation_angles(mu, d["ax"])
+        fyf = m * v * r_des * b / l
+        fyr = m * v * r_des * a / l
+        lin_f, lin_r = -fyf / cf, -fyr / cr
+        if g.ff_nonlinear <= 0.0:
+            return lin_f, lin_r
+        fzf, fzr = axle_loads_array(m, a, b, veh.cg_height, ax)
+        split = np.where(ax >= 0, veh.drive_split_front, veh.brake_split_front)
+        capf = lateral_capacity_array(fzf, split * m * ax, mu)
+        capr = lateral_capacity_array(fzr, (1.0 - split) * m * ax, mu)
+        if veh.tire.model == "unitire":  # the vehicle's own tire curve, pure lateral slip
+            e = veh.tire.curvature_factor
+            nl_f = np.arctan(unitire_slip_for_force(fyf, capf / mu, mu, cf, e))
+            nl_r = np.arctan(unitire_slip_for_force(fyr, capr / mu, mu, cr, e))
+        else:
+            nl_f, nl_r = brush_slip_for_force(fyf, capf, cf), brush_slip_for_force(fyr, capr, cr)
+        k = g.ff_nonlinear
+        return (1.0 - k) * lin_f + k * nl_f, (1.0 - k) * lin_r + k * nl_r
+
+    def rear_command(
+        self, beta: np.ndarray, r: np.ndarray, v: np.ndarray, df: np.ndarray, r_des: np.ndarray,
+        beta_rate: np.ndarray, mu: np.ndarray, ax: np.ndarray, with_overlay: bool, yaw_feedback: bool = True,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Steps 2 (rear part), 3 (rear yaw feedback), 4 and 5 (rear limit): the rear steer
+        command [rad] for the estimated (beta, r, v), the front road-wheel angle ``df`` the
+        driver (or a path follower) asks for, the yaw target, the measured sideslip rate
+        a_y,m / v - r_m, the given friction and the measured a_x. Also returns the front gate
+        (front utilization past ``front_gate``, 0..1). FourWSTrack-v0's TrackFollower uses the
+        same law with ``yaw_feedback=False`` (a route's curvature is not a driver's yaw-rate
+        demand: it steps at every arc entry, which the path follower's preview anticipates)."""
+        g, veh = self.gains, self.vehicle
+        a, b = veh.cg_to_front_axle, veh.cg_to_rear_axle
+        afs, ars = self._saturation_angles(mu, ax)
         c_front = beta + a * r / v  # alpha_f = c_front - delta_f
         c_rear = beta - b * r / v  # alpha_r = c_rear - delta_r
-        u_front = np.abs(c_front - dfd) / afs  # front utilization with the driver's steer
-        gate = np.clip((u_front - g.front_gate) / max(1.0 - g.front_gate, 1e-6), 0.0, 1.0)
-        beta_rate = d["ay_m"] / v - d["r_m"]
-        has_overlay = self._limits[L.A_OVERLAY] > 0 and L.A_OVERLAY in self.action_index
-
-        # 2. feedforward: zero-sideslip model matching of r_des, mode-weighted
+        gate = np.clip((np.abs(c_front - df) / afs - g.front_gate) / max(1.0 - g.front_gate, 1e-6), 0.0, 1.0)
         w = mode_weight(v, self.v_low, self.v_high)
-        df_star = (a / v + b * m * v / (cf * l)) * r_des
-        dr_star = (-b / v + a * m * v / (cr * l)) * r_des
+        dr_star = -b * r_des / v - self._ff_slips(r_des, v, mu, ax)[1]
         dr_star = np.where(dr_star * r_des < 0.0, dr_star * (1.0 - gate), dr_star)
-        dr = w * dr_star
-        df = dfd + (w * (df_star - dfd) if has_overlay else 0.0)
-        # 3. yaw-rate feedback
         e_r = r_des - r
-        if has_overlay:
-            df = df + g.k_yaw * e_r
-        else:
-            dr = dr - g.k_yaw_rear * e_r
-        # 4. sideslip-rate (and sideslip) feedback on the rear
+        k_r = (g.k_yaw_rear_4ws if with_overlay else g.k_yaw_rear) if yaw_feedback else 0.0
+        dr = w * dr_star - k_r * e_r
         dr = dr - g.k_beta_rate * beta_rate - g.k_beta * beta
-        # 5. envelope-aware limits
-        df = np.clip(df, c_front - g.front_margin * afs, c_front + g.front_margin * afs)
-        lo = np.minimum(c_rear - g.rear_margin * ars, 0.0)
-        hi = np.maximum(c_rear + g.rear_margin * ars, 0.0)
-        dr = np.clip(dr, lo, hi)
+        lo_s, hi_s = c_rear - g.rear_margin * ars, c_rear + g.rear_margin * ars
+        rel = g.rear_release
+        lo = rel * lo_s + (1.0 - rel) * np.minimum(lo_s, 0.0)
+        hi = rel * hi_s + (1.0 - rel) * np.maximum(hi_s, 0.0)
+        return np.clip(dr, lo, hi), gate
+
+    def _commands(self, d: dict[str, np.ndarray]) -> np.ndarray:
+        g, veh = self.gains, self.vehicle
+        a, iz = veh.cg_to_front_axle, veh.yaw_inertia
+        beta, r, v, dfd, mu = d["beta"], d["r"], d["vx"], d["dfd"], d["mu"]
+        r_des = self.yaw_target(d["r_ref"], v, mu, d["ay_m"])
+        beta_rate = d["ay_m"] / v - d["r_m"]
+        has_overlay = bool(self._limits[L.A_OVERLAY] > 0 and L.A_OVERLAY in self.action_index)
+        dr, gate = self.rear_command(beta, r, v, dfd, r_des, beta_rate, mu, d["ax"], has_overlay)
+        # 2. feedforward (front part): zero-sideslip model matching of r_des, mode-weighted;
+        # 3. yaw-rate feedback on the overlay; 5. the front limit
+        e_r = r_des - r
+        df = dfd
+        if has_overlay:
+            w = mode_weight(v, self.v_low, self.v_high)
+            df_star = a * r_des / v - self._ff_slips(r_des, v, mu, d["ax"])[0]
+            afs, _ = self._saturation_angles(mu, d["ax"])
+            c_front = beta + a * r / v
+            df = dfd + w * (df_star - dfd) + g.k_yaw * e_r
+            df = np.clip(df, c_front - g.front_margin * afs, c_front + g.front_margin * afs)
         cmd = np.zeros(v.shape + (3,))
         cmd[..., L.A_OVERLAY] = df - dfd
         cmd[..., L.A_REAR] = dr

@@ -34,8 +34,8 @@ from typing import Any
 
 import numpy as np
 
-from fourws_gym.config import check_range
-from fourws_gym.controllers.baselines import critical_speeds, mode_weight
+from fourws_gym.config import check_choice, check_range
+from fourws_gym.controllers.baselines import AnalyticFourWS, AnalyticGains, critical_speeds, mode_weight
 from fourws_gym.params import VehicleParams, load_vehicle
 from fourws_gym.physics.reference import zero_sideslip_ratio
 from fourws_gym.spec import TRACK_OBS
@@ -58,23 +58,28 @@ _VT = _column("target_speed")
 _EY = _column("lateral_error")
 _EPSI = _column("heading_error")
 _KAPPA = _column("route_curvature")  # the preview components follow the base ones
+_AY = _column("ay_measured")
+_RM = _column("yaw_rate_measured")
+_AX = _column("ax_measured")
+_MU = _column("mu_observed")
 
 
 def rear_steer_law(
-    delta_f: np.ndarray | float, v: np.ndarray | float, vehicle: VehicleParams,
+    delta_f: np.ndarray | float,
+    v_mps: np.ndarray | float,
+    vehicle: VehicleParams,
     speeds: tuple[float, float],
 ) -> np.ndarray:
     """Rear road-wheel angle command [rad] for the front angle ``delta_f`` [rad] at speed
-    ``v`` [m/s]: delta_r = w(v) k(v) delta_f, with k the linear zero-sideslip ratio
+    ``v_mps`` [m/s]: delta_r = w(v_mps) k(v_mps) delta_f, with k the linear zero-sideslip ratio
     (:func:`fourws_gym.physics.reference.zero_sideslip_ratio`: counter-phase below
     ``vehicle.zero_sideslip_speed``, in-phase above) and w the dual-critical-speed mode weight
     (:func:`mode_weight` of ``speeds`` = (v_low, v_high)). Not yet clipped to the actuator.
-
-    This is the function to replace with another rear law (e.g. the lead's AnalyticFourWS).
+    The first release's rear law of :class:`TrackFollower` (``rear_law="dual_speed"``).
     """
-    v = np.maximum(np.asarray(v, dtype=np.float64), 0.1)
-    k = zero_sideslip_ratio(vehicle, v)
-    return np.asarray(mode_weight(v, speeds[0], speeds[1]) * k * np.asarray(delta_f))
+    v_mps = np.maximum(np.asarray(v_mps, dtype=np.float64), 0.1)
+    k = zero_sideslip_ratio(vehicle, v_mps)
+    return np.asarray(mode_weight(v_mps, speeds[0], speeds[1]) * k * np.asarray(delta_f))
 
 
 @dataclass(frozen=True)
@@ -104,7 +109,7 @@ class TrackGains:
 
 
 class TrackFollower:
-    """Preview path follower (front) plus zero-sideslip dual-critical-speed rear steer.
+    """Preview path follower (front) plus the rear steer of AnalyticFourWS.
 
     With the route quantities of the observation (lateral offset e_y, heading error e_psi,
     curvature at the car and ahead) and the EKF estimate (beta_hat, r_hat, vx_hat)::
@@ -113,11 +118,17 @@ class TrackFollower:
         d       = max(lookahead_min, lookahead_time v)   look-ahead distance
         kappa   = kappa_route(v feedforward_time) - 2 (e_y + d chi) / d^2
         delta_e = l (1 + K v^2) kappa + yaw_damping (v kappa_route(0) - r_hat)
-        delta_f = delta_e + delta_r,measured,  delta_r = rear_steer_law(delta_f, v)
+        delta_f = delta_e + delta_r,measured
 
     (K the understeer gradient of the linear model; the route curvature between the
-    observed preview distances is interpolated linearly.) ``rear=False`` gives the same path
-    follower with the rear wheels straight (conventional front steering).
+    observed preview distances is interpolated linearly.) The rear steer is AnalyticFourWS's
+    law (:meth:`~fourws_gym.controllers.AnalyticFourWS.rear_command`: zero-sideslip
+    feedforward of the yaw target v kappa_route, bounded as AnalyticFourWS bounds it,
+    sideslip-rate feedback, the envelope-aware rear limit; without the yaw-rate feedback,
+    since a route's curvature is no yaw-rate demand); ``rear_law=
+    "dual_speed"`` gives the first release's delta_r = rear_steer_law(delta_f, v) and
+    ``rear=False`` the same path follower with the rear wheels straight (conventional front
+    steering).
 
     :param vehicle: nominal vehicle preset or parameters
     :param preview_distances: the env's ``observation.preview_distances`` [m]
@@ -128,6 +139,8 @@ class TrackFollower:
     :param acceleration_max: the env's ``action.acceleration_max`` [m/s^2]
     :param rear: steer the rear axle (True) or keep it straight (False)
     :param gains: gains
+    :param rear_law: ``"analytic"`` (AnalyticFourWS's rear law, default) or ``"dual_speed"``
+    :param analytic_gains: gains of the analytic rear law (default: AnalyticGains())
     """
 
     def __init__(
@@ -140,19 +153,21 @@ class TrackFollower:
         acceleration_max: float = 4.0,
         rear: bool = True,
         gains: TrackGains | None = None,
+        rear_law: str = "analytic",
+        analytic_gains: AnalyticGains | None = None,
     ) -> None:
         self.vehicle = load_vehicle(vehicle)
         self.preview = np.asarray(preview_distances, dtype=np.float64)
         if self.preview.ndim != 1 or len(self.preview) < 1 or np.any(np.diff(self.preview) < 0):
-            raise ValueError(
-                f"preview_distances={preview_distances!r} must be a non-empty increasing list"
-            )
+            raise ValueError(f"preview_distances={preview_distances!r} must be a non-empty increasing list")
         check_range("front_steer_max", front_steer_max, 0.0, 0.7, low_inclusive=False)
         self.front_steer_max = float(front_steer_max)
         self.longitudinal = bool(longitudinal)
         self.target_speed = target_speed
         self.acceleration_max = float(acceleration_max)
         self.rear = bool(rear)
+        self.rear_law = check_choice("rear_law", rear_law, ("analytic", "dual_speed"))
+        self.analytic = AnalyticFourWS(self.vehicle, "front_rear", analytic_gains)
         self.gains = gains or TrackGains()
         self.speeds = critical_speeds(self.vehicle, self.gains.rear_threshold)
         self.n_obs = len(TRACK_OBS) + len(self.preview)
@@ -199,9 +214,10 @@ class TrackFollower:
         ey = o[..., _EY[0]] * _EY[1]
         epsi = o[..., _EPSI[0]] * _EPSI[1]
         # curvature at the car, then at the preview distances (the components after the base)
-        kap = np.concatenate(
-            [o[..., _KAPPA[0] : _KAPPA[0] + 1], o[..., len(TRACK_OBS) : self.n_obs]], axis=-1
-        ) * _KAPPA[1]
+        kap = (
+            np.concatenate([o[..., _KAPPA[0] : _KAPPA[0] + 1], o[..., len(TRACK_OBS) : self.n_obs]], axis=-1)
+            * _KAPPA[1]
+        )
         dist = np.concatenate([[0.0], self.preview])
 
         def kappa_at(d: np.ndarray) -> np.ndarray:
@@ -219,7 +235,17 @@ class TrackFollower:
         kappa_cmd = kappa_ff - 2.0 * (ey + d * np.sin(chi)) / (d * d)
         gain = veh.wheelbase * (1.0 + veh.understeer_gradient * v * v)
         delta_e = gain * kappa_cmd + g.yaw_damping * (v * kap[..., 0] - r)
-        if self.rear:
+        if self.rear and self.rear_law == "analytic":
+            df = delta_e + dr_now
+            mu = np.clip(o[..., _MU[0]] * _MU[1], 0.05, 1.5)
+            ay_m, r_m = o[..., _AY[0]] * _AY[1], o[..., _RM[0]] * _RM[1]
+            r_des = self.analytic.yaw_target(v * kap[..., 0], v, mu, ay_m)
+            ax_m = o[..., _AX[0]] * _AX[1]
+            dr, _ = self.analytic.rear_command(
+                beta, r, v, df, r_des, ay_m / v - r_m, mu, ax_m, True, yaw_feedback=False
+            )
+            dr = np.clip(dr, -rmax, rmax)
+        elif self.rear:
             df = delta_e + dr_now
             dr = np.clip(rear_steer_law(df, v, veh, self.speeds), -rmax, rmax)
         else:

@@ -160,11 +160,15 @@ class FourWSEnv(gym.Env[np.ndarray, np.ndarray]):
     | ``reward`` | ``None`` | a ``RewardFunction`` (or function) replacing the default reward |
     | ``curriculum`` | ``Curriculum()`` | dict or dataclass |
     | ``spin_beta_limit`` | 15 deg | spin-out sideslip [rad] |
+    | ``plant`` | ``None`` | the vehicle that drives, when it differs from the ``vehicle`` the ECU knows |
     | ``render_mode`` | ``None`` | ``"rgb_array"`` or ``"human"`` |
     | ``render_size`` | (960, 540) | frame size [px] |
 
     ``vehicle=None`` is ``"4wdev"`` for ``actuators="front_rear_yaw"`` (the sedan has no
-    yaw-moment actuator), else ``"sedan"``. A time-series scenario is a dict with ``t_s`` and
+    yaw-moment actuator), else ``"sedan"``. ``vehicle`` is the nominal vehicle the ECU (EKF,
+    observation, reference model) and the controllers know; ``plant`` (default: the same)
+    is the one that drives, for model-mismatch studies (the curriculum's randomization is
+    applied on top of it). A time-series scenario is a dict with ``t_s`` and
     ``steering_wheel_deg`` arrays, and optionally ``speed_kmh`` and ``mu`` (scalars or arrays on
     ``t_s``) and ``duration`` [s]. Unknown arguments raise ``TypeError`` listing the valid
     ones; invalid values raise ``ValueError`` naming the argument and the valid values.
@@ -195,6 +199,7 @@ class FourWSEnv(gym.Env[np.ndarray, np.ndarray]):
         reward: RewardFunction | Callable[..., Mapping[str, np.ndarray]] | None = None,
         curriculum: Curriculum | Mapping[str, Any] | None = None,
         spin_beta_limit: float = math.radians(15.0),
+        plant: str | VehicleParams | None = None,
         render_mode: str | None = None,
         render_size: Sequence[int] = (960, 540),
         **unknown: Any,
@@ -212,7 +217,7 @@ class FourWSEnv(gym.Env[np.ndarray, np.ndarray]):
         self.core = TaskCore(
             1, vehicle, scenario, actuators, dt, substeps, sensors, ekf, mu_observation,
             mu_nominal, friction_estimator, observe_true_state, randomize_vehicle, reward_weights,
-            reward, curriculum, spin_beta_limit,
+            reward, curriculum, spin_beta_limit, plant,
         )
         self.render_mode = render_mode
         n_act = len(ACTUATOR_MODES[actuators])

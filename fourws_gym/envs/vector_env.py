@@ -76,6 +76,7 @@ class FourWSVectorEnv(VectorEnv):
         reward: RewardFunction | Callable[..., Mapping[str, np.ndarray]] | None = None,
         curriculum: Curriculum | Mapping[str, Any] | None = None,
         spin_beta_limit: float = math.radians(15.0),
+        plant: str | VehicleParams | None = None,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         render_mode: str | None = None,
         render_size: Sequence[int] = (960, 540),
@@ -101,7 +102,7 @@ class FourWSVectorEnv(VectorEnv):
         self.core = TaskCore(
             num_envs, vehicle, scenario, actuators, dt, substeps, sensors, ekf, mu_observation,
             mu_nominal, friction_estimator, observe_true_state, randomize_vehicle, reward_weights,
-            reward, curriculum, spin_beta_limit,
+            reward, curriculum, spin_beta_limit, plant,
         )
         self.num_envs = self.core.num_envs
         self.render_mode = render_mode

@@ -55,6 +55,7 @@ __all__ = [
     "friction_reduction",
     "internal_steps",
     "lateral_capacity",
+    "lateral_capacity_array",
     "longitudinal_split",
     "understeer_gradient",
     "understeer_gradient_row",
@@ -213,3 +214,4 @@ def internal_steps(dt: float, rate: float, minimum: int) -> int:
 # the same formulas on numpy arrays (broadcasting), for the controllers and plotting
 axle_loads_array = axle_loads.py_func
 alpha_sat_array = alpha_sat_axle.py_func
+lateral_capacity_array = lateral_capacity.py_func

@@ -1,21 +1,36 @@
-"""Extended Kalman Filter for sideslip estimation (seed 000 §2), batched over N vehicles.
+"""Extended Kalman Filter for sideslip estimation (seed 000 §2) with an adaptive cornering
+stiffness, batched over N vehicles.
 
-State x = [beta, r, v_x], input u = [delta_f, delta_r, M_z, a_x,measured], measurement
-z = [a_y, r] (lateral accelerometer and yaw-rate gyro). The model is the single-track model
-of seed 000 with the *nominal* vehicle parameters and the friction value the controller is
-given, brush tires (linear if the nominal tire model is linear), loads and kappa from the
-measured a_x::
+State x = [beta, r, v_x, theta], input u = [delta_f, delta_r, M_z, a_x,measured],
+measurement z = [a_y, r] (lateral accelerometer and yaw-rate gyro). theta scales both axles'
+cornering stiffness (C_f, C_r -> theta C_f, theta C_r; 1 = the nominal vehicle): a random
+walk, so that the filter follows a plant whose tires are stiffer or softer than its model.
+The model is the single-track model of seed 000 with the *nominal* vehicle parameters
+(stiffness x theta) and the friction value the controller is given, brush tires (linear if
+the nominal tire model is linear), loads and kappa from the measured a_x::
 
-    beta' = (F_yf cos delta_f + F_yr cos delta_r) / (m v_x) - r
-    r'    = (a F_yf cos delta_f - b F_yr cos delta_r + M_z) / I_z
-    v_x'  = a_x,m + r beta v_x
-    a_y   = (F_yf cos delta_f + F_yr cos delta_r) / m
+    beta'  = (F_yf cos delta_f + F_yr cos delta_r) / (m v_x) - r
+    r'     = (a F_yf cos delta_f - b F_yr cos delta_r + M_z) / I_z
+    v_x'   = a_x,m + r beta v_x
+    theta' = 0 (+ process noise)
+    a_y    = (F_yf cos delta_f + F_yr cos delta_r) / m
+
+theta is observable in cornering below the limit: alpha_f - alpha_r = l r / v_x - delta_f +
+delta_r is kinematic, and a_y and the yaw dynamics give the axle forces. At the limit the
+forces no longer depend on C (brush: dF/dtheta = 0 when saturated, small near it), so theta
+receives no information there: it only random-walks and is clamped to [0.5, 1.5]
+(:data:`THETA_MIN`, :data:`THETA_MAX`). With zero theta process noise and zero initial theta
+variance the theta row and column of P stay exactly 0 and the filter is the fixed-stiffness
+3-state filter (theta = 1).
 
 Discretised with forward Euler at the filter step dt: x_{k|k-1} = x + dt f(x, u_{k-1}),
-A_k = I + dt df/dx (analytic Jacobian). Update with the Joseph form
+A_k = I + dt df/dx (analytic Jacobian, incl. d/dtheta: brush F = -C' z (1 - q|z| + q^2 z^2/3),
+C' = theta C, q = C'/(3 D), z = tan alpha gives dF/dtheta = (dF/dz) z / theta, 0 when
+saturated; linear F = -theta C alpha gives -C alpha). Update with the Joseph form
 P = (I - K C) P (I - K C)^T + K R K^T, then symmetrised, which keeps P symmetric positive
-definite. v_x is kept above the model's minimum speed and |beta| below 0.6 rad after the
-update (the filter's model is meaningless beyond; the envs end an episode well before).
+semi-definite (definite while theta's variance is positive). After the update v_x is kept
+above the model's minimum speed, |beta| below 0.6 rad and theta inside [0.5, 1.5] (the
+filter's model is meaningless beyond; the envs end an episode well before).
 """
 
 from __future__ import annotations
@@ -35,32 +50,49 @@ from fourws_gym.physics.common import (
 )
 from fourws_gym.physics.tires import brush_fy_dfy_scalar, friction_reduction_scalar
 
-__all__ = ["ekf_batch", "ekf_jacobians", "ekf_step", "ekf_step_row"]
+__all__ = [
+    "NXH",
+    "THETA_MAX",
+    "THETA_MIN",
+    "ekf_batch",
+    "ekf_jacobians",
+    "ekf_step",
+    "ekf_step_row",
+]
 
+NXH = 4  # filter states: beta, r, v_x, theta
 BETA_CLAMP = 0.6
-
-
+THETA_MIN = 0.5  # range of the cornering-stiffness scale theta [-]
+THETA_MAX = 1.5
 @jit(inline="always")
-def _axle(alpha: float, fz: float, fx: float, mu: float, c: float, linear: bool) -> tuple[float, float]:
+def _axle(
+    alpha: float, fz: float, fx: float, mu: float, c: float, theta: float, linear: bool
+) -> tuple[float, float, float]:
+    """(F_y, dF_y/dalpha, dF_y/dtheta) of an axle of stiffness theta c."""
     if linear:
-        return -c * alpha, -c
+        return -theta * c * alpha, -theta * c, -c * alpha
     fmax = KAPPA_MIN_RATIO * mu * fz
     fxc = min(max(fx, -fmax), fmax)
     kappa = friction_reduction_scalar(fxc, fz, mu)
-    return brush_fy_dfy_scalar(alpha, fz, mu, c, kappa)
+    fy, dfda = brush_fy_dfy_scalar(alpha, fz, mu, theta * c, kappa)
+    if dfda == 0.0:  # saturated (or unloaded): the force does not depend on C
+        return fy, 0.0, 0.0
+    # F = g(theta c tan(alpha)): dF/dtheta = (dF/dz) z / theta, dF/dalpha = (dF/dz)(1 + z^2)
+    z = math.tan(alpha)
+    return fy, dfda, dfda * z / ((1.0 + z * z) * theta)
 
 
 @jit
 def ekf_model_row(
-    beta: float, r: float, vx: float, df: float, dr: float, mz: float, axm: float, mu: float,
-    p: np.ndarray,
+    beta: float, r: float, vx: float, theta: float, df: float, dr: float, mz: float,
+    axm: float, mu: float, p: np.ndarray,
 ) -> tuple[
     float, float, float,
-    float, float, float, float, float, float, float, float, float,
-    float, float, float, float,
+    float, float, float, float, float, float, float, float, float, float, float, float,
+    float, float, float, float, float,
 ]:
-    """Model of one vehicle: (f_beta, f_r, f_vx, J00..J22 (row-major), a_y, dAy/dbeta,
-    dAy/dr, dAy/dvx)."""
+    """Model of one vehicle: (f_beta, f_r, f_vx, J[0:3, 0:4] (row-major; theta's row of f
+    and J is 0), a_y, dAy/dbeta, dAy/dr, dAy/dvx, dAy/dtheta)."""
     m = p[L.P_M]
     iz = p[L.P_IZ]
     a = p[L.P_A]
@@ -71,8 +103,8 @@ def ekf_model_row(
     fxf, fxr = longitudinal_split(p, m * axm)
     af = beta + a * r / v - df
     ar = beta - b * r / v - dr
-    fyf, dff = _axle(af, fzf, fxf, mu, p[L.P_CF], linear)
-    fyr, dfr = _axle(ar, fzr, fxr, mu, p[L.P_CR], linear)
+    fyf, dff, tff = _axle(af, fzf, fxf, mu, p[L.P_CF], theta, linear)
+    fyr, dfr, tfr = _axle(ar, fzr, fxr, mu, p[L.P_CR], theta, linear)
     cf = math.cos(df)
     cr = math.cos(dr)
     fy = fyf * cf + fyr * cr
@@ -82,36 +114,40 @@ def ekf_model_row(
     dfy_db = dff * cf + dfr * cr
     dfy_dr = dff * cf * a / v - dfr * cr * b / v
     dfy_dv = -dff * cf * a * r / (v * v) + dfr * cr * b * r / (v * v)
+    dfy_dt = tff * cf + tfr * cr
     dmz_db = a * dff * cf - b * dfr * cr
     dmz_dr = a * a * dff * cf / v + b * b * dfr * cr / v
     dmz_dv = -a * a * dff * cf * r / (v * v) - b * b * dfr * cr * r / (v * v)
+    dmz_dt = a * tff * cf - b * tfr * cr
     f0 = fy / (m * v) - r
     f1 = (a * fyf * cf - b * fyr * cr + mz) / iz
     f2 = axm + r * beta * v
     j00 = dfy_db / (m * v)
     j01 = dfy_dr / (m * v) - 1.0
     j02 = dfy_dv / (m * v) - fy / (m * v * v)
+    j03 = dfy_dt / (m * v)
     j10 = dmz_db / iz
     j11 = dmz_dr / iz
     j12 = dmz_dv / iz
+    j13 = dmz_dt / iz
     j20 = r * v
     j21 = beta * v
     j22 = r * beta
     return (
-        f0, f1, f2, j00, j01, j02, j10, j11, j12, j20, j21, j22,
-        ay, dfy_db / m, dfy_dr / m, dfy_dv / m,
+        f0, f1, f2, j00, j01, j02, j03, j10, j11, j12, j13, j20, j21, j22, 0.0,
+        ay, dfy_db / m, dfy_dr / m, dfy_dv / m, dfy_dt / m,
     )
 
 
 @jit(inline="always")
 def _sandwich(A: np.ndarray, P: np.ndarray, out: np.ndarray, T: np.ndarray) -> None:
-    """out = A P A^T for 3x3 matrices (``T`` scratch), symmetric by construction."""
-    for i in range(3):
-        for j in range(3):
-            T[i, j] = A[i, 0] * P[0, j] + A[i, 1] * P[1, j] + A[i, 2] * P[2, j]
-    for i in range(3):
-        for j in range(i, 3):
-            v = T[i, 0] * A[j, 0] + T[i, 1] * A[j, 1] + T[i, 2] * A[j, 2]
+    """out = A P A^T for 4x4 matrices (``T`` scratch), symmetric by construction."""
+    for i in range(NXH):
+        for j in range(NXH):
+            T[i, j] = A[i, 0] * P[0, j] + A[i, 1] * P[1, j] + A[i, 2] * P[2, j] + A[i, 3] * P[3, j]
+    for i in range(NXH):
+        for j in range(i, NXH):
+            v = T[i, 0] * A[j, 0] + T[i, 1] * A[j, 1] + T[i, 2] * A[j, 2] + T[i, 3] * A[j, 3]
             out[i, j] = v
             out[j, i] = v
 
@@ -133,56 +169,65 @@ def ekf_step_row(
     Pp: np.ndarray,
     T: np.ndarray,
 ) -> None:
-    """One predict-update cycle of one vehicle, in place on ``xh`` (3,) and ``P`` (3, 3).
+    """One predict-update cycle of one vehicle, in place on ``xh`` (4,) and ``P`` (4, 4).
 
-    ``u_prev``/``u_now`` rows are (delta_f, delta_r, M_z, a_x,m) of step k-1 and k; ``q`` and
-    ``rr`` the diagonals of Q and R; ``A``, ``Pp``, ``T`` scratch (3, 3) arrays.
+    ``u_prev``/``u_now`` rows are (delta_f, delta_r, M_z, a_x,m) of step k-1 and k; ``q``
+    (4,) and ``rr`` (2,) the diagonals of Q and R; ``A``, ``Pp``, ``T`` scratch (4, 4) arrays.
     """
     # predict: Euler x + h f(x, u) in n steps (n = 1 unless the model's fastest mode needs
-    # more, see physics.common.internal_steps); A = prod_k (I + h J_k)
+    # more, see physics.common.internal_steps); A = prod_k (I + h J_k); theta is constant
     n = internal_steps(dt, fastest_mode_rate_row(p, xh[2]), 1)
     h = dt / n
     xb = xh[0]
     xr = xh[1]
     xv = xh[2]
+    th = xh[3]
+    for j in range(NXH):
+        A[3, j] = 1.0 if j == 3 else 0.0
     for k in range(n):
-        res = ekf_model_row(xb, xr, xv, u_prev[0], u_prev[1], u_prev[2], u_prev[3], mu, p)
+        res = ekf_model_row(xb, xr, xv, th, u_prev[0], u_prev[1], u_prev[2], u_prev[3], mu, p)
         if k == 0:
             for i in range(3):
-                for j in range(3):
-                    A[i, j] = h * res[3 + 3 * i + j] + (1.0 if i == j else 0.0)
-        else:  # A <- (I + h J) A, with Pp and T as scratch
+                for j in range(NXH):
+                    A[i, j] = h * res[3 + NXH * i + j] + (1.0 if i == j else 0.0)
+        else:  # A <- (I + h J) A (rows 0-2; theta's row stays e_3), with Pp and T as scratch
             for i in range(3):
-                for j in range(3):
-                    Pp[i, j] = h * res[3 + 3 * i + j] + (1.0 if i == j else 0.0)
+                for j in range(NXH):
+                    Pp[i, j] = h * res[3 + NXH * i + j] + (1.0 if i == j else 0.0)
             for i in range(3):
-                for j in range(3):
-                    T[i, j] = Pp[i, 0] * A[0, j] + Pp[i, 1] * A[1, j] + Pp[i, 2] * A[2, j]
+                for j in range(NXH):
+                    T[i, j] = (
+                        Pp[i, 0] * A[0, j] + Pp[i, 1] * A[1, j] + Pp[i, 2] * A[2, j]
+                        + Pp[i, 3] * A[3, j]
+                    )
             for i in range(3):
-                for j in range(3):
+                for j in range(NXH):
                     A[i, j] = T[i, j]
         xb = xb + h * res[0]
         xr = xr + h * res[1]
         xv = max(xv + h * res[2], p[L.P_VMIN])
     # Pp = A P A^T + Q  (T = A P, then T A^T; symmetric: upper triangle, mirrored)
     _sandwich(A, P, Pp, T)
-    for i in range(3):
+    for i in range(NXH):
         Pp[i, i] += q[i]
     # update with h(x_pred, u_now)
-    hres = ekf_model_row(xb, xr, xv, u_now[0], u_now[1], u_now[2], u_now[3], mu, p)
-    h0 = hres[12]
-    c00 = hres[13]
-    c01 = hres[14]
-    c02 = hres[15]
-    # PHt (3x2): column 0 = Pp c0^T, column 1 = Pp e_r (C row 1 = [0, 1, 0])
-    ph00 = Pp[0, 0] * c00 + Pp[0, 1] * c01 + Pp[0, 2] * c02
-    ph10 = Pp[1, 0] * c00 + Pp[1, 1] * c01 + Pp[1, 2] * c02
-    ph20 = Pp[2, 0] * c00 + Pp[2, 1] * c01 + Pp[2, 2] * c02
+    hres = ekf_model_row(xb, xr, xv, th, u_now[0], u_now[1], u_now[2], u_now[3], mu, p)
+    h0 = hres[15]
+    c0 = hres[16]
+    c1 = hres[17]
+    c2 = hres[18]
+    c3 = hres[19]
+    # PHt (4x2): column 0 = Pp c^T, column 1 = Pp e_r (C row 1 = [0, 1, 0, 0])
+    ph00 = Pp[0, 0] * c0 + Pp[0, 1] * c1 + Pp[0, 2] * c2 + Pp[0, 3] * c3
+    ph10 = Pp[1, 0] * c0 + Pp[1, 1] * c1 + Pp[1, 2] * c2 + Pp[1, 3] * c3
+    ph20 = Pp[2, 0] * c0 + Pp[2, 1] * c1 + Pp[2, 2] * c2 + Pp[2, 3] * c3
+    ph30 = Pp[3, 0] * c0 + Pp[3, 1] * c1 + Pp[3, 2] * c2 + Pp[3, 3] * c3
     ph01 = Pp[0, 1]
     ph11 = Pp[1, 1]
     ph21 = Pp[2, 1]
-    s00 = c00 * ph00 + c01 * ph10 + c02 * ph20 + rr[0]
-    s01 = c00 * ph01 + c01 * ph11 + c02 * ph21
+    ph31 = Pp[3, 1]
+    s00 = c0 * ph00 + c1 * ph10 + c2 * ph20 + c3 * ph30 + rr[0]
+    s01 = c0 * ph01 + c1 * ph11 + c2 * ph21 + c3 * ph31
     s10 = ph10
     s11 = ph11 + rr[1]
     det = s00 * s11 - s01 * s10
@@ -196,27 +241,28 @@ def ekf_step_row(
     k11 = ph10 * i01 + ph11 * i11
     k20 = ph20 * i00 + ph21 * i10
     k21 = ph20 * i01 + ph21 * i11
+    k30 = ph30 * i00 + ph31 * i10
+    k31 = ph30 * i01 + ph31 * i11
     y0 = z0 - h0
     y1 = z1 - xr
     xh[0] = xb + k00 * y0 + k01 * y1
     xh[1] = xr + k10 * y0 + k11 * y1
     xh[2] = xv + k20 * y0 + k21 * y1
-    # Joseph form: P = (I - K C) Pp (I - K C)^T + K R K^T, with C = [[c00,c01,c02],[0,1,0]]
+    xh[3] = th + k30 * y0 + k31 * y1
+    # Joseph form: P = (I - K C) Pp (I - K C)^T + K R K^T, with C = [c, [0, 1, 0, 0]]
     # A <- I - K C
-    A[0, 0] = 1.0 - k00 * c00
-    A[0, 1] = -k00 * c01 - k01
-    A[0, 2] = -k00 * c02
-    A[1, 0] = -k10 * c00
-    A[1, 1] = 1.0 - k10 * c01 - k11
-    A[1, 2] = -k10 * c02
-    A[2, 0] = -k20 * c00
-    A[2, 1] = -k20 * c01 - k21
-    A[2, 2] = 1.0 - k20 * c02
+    kk0 = (k00, k10, k20, k30)
+    kk1 = (k01, k11, k21, k31)
+    cc = (c0, c1, c2, c3)
+    for i in range(NXH):
+        for j in range(NXH):
+            v = (1.0 if i == j else 0.0) - kk0[i] * cc[j]
+            if j == 1:
+                v -= kk1[i]
+            A[i, j] = v
     _sandwich(A, Pp, P, T)
-    kk0 = (k00, k10, k20)
-    kk1 = (k01, k11, k21)
-    for i in range(3):
-        for j in range(i, 3):
+    for i in range(NXH):
+        for j in range(i, NXH):
             v = P[i, j] + kk0[i] * rr[0] * kk0[j] + kk1[i] * rr[1] * kk1[j]
             P[i, j] = v
             P[j, i] = v
@@ -227,15 +273,19 @@ def ekf_step_row(
         xh[0] = BETA_CLAMP
     elif xh[0] < -BETA_CLAMP:
         xh[0] = -BETA_CLAMP
+    if xh[3] > THETA_MAX:
+        xh[3] = THETA_MAX
+    elif xh[3] < THETA_MIN:
+        xh[3] = THETA_MIN
 
 
 @jit
 def ekf_batch(xh, P, u_prev, u_now, z, mu, p, q, rr, dt):
     """:func:`ekf_step_row` over N vehicles, in place, without argument checks (the batched
     kernel behind :func:`ekf_step`; for benchmarks)."""
-    A = np.empty((3, 3))
-    Pp = np.empty((3, 3))
-    T = np.empty((3, 3))
+    A = np.empty((NXH, NXH))
+    Pp = np.empty((NXH, NXH))
+    T = np.empty((NXH, NXH))
     for i in range(xh.shape[0]):
         ekf_step_row(
             xh[i], P[i], u_prev[i], u_now[i], z[i, 0], z[i, 1], mu[i], p[i], q, rr, dt, A, Pp, T
@@ -245,8 +295,10 @@ def ekf_batch(xh, P, u_prev, u_now, z, mu, p, q, rr, dt):
 @jit
 def _model_batch(x, u, mu, p, out):
     for i in range(x.shape[0]):
-        res = ekf_model_row(x[i, 0], x[i, 1], x[i, 2], u[i, 0], u[i, 1], u[i, 2], u[i, 3], mu[i], p[i])
-        for j in range(16):
+        res = ekf_model_row(
+            x[i, 0], x[i, 1], x[i, 2], x[i, 3], u[i, 0], u[i, 1], u[i, 2], u[i, 3], mu[i], p[i]
+        )
+        for j in range(20):
             out[i, j] = res[j]
 
 
@@ -274,33 +326,39 @@ def _param_rows(params: object, n: int) -> np.ndarray:
     return _rows("params", to_array() if callable(to_array) else params, L.NP, n)
 
 
+def _check_theta(x: np.ndarray) -> None:
+    if np.any(x[:, 3] <= 0.0):
+        raise ValueError(f"x[:, 3] (theta, the stiffness scale) must be > 0, got {x[:, 3]!r}")
+
+
 def ekf_jacobians(
     x: np.ndarray, u: np.ndarray, mu: object, params: object
 ) -> dict[str, np.ndarray]:
     """The filter model at (x, u) for N vehicles: continuous f, its Jacobian, h and C.
 
-    :param x: (N, 3) estimates (beta [rad], r [rad/s], v_x [m/s])
+    :param x: (N, 4) estimates (beta [rad], r [rad/s], v_x [m/s], theta [-])
     :param u: (N, 4) inputs (delta_f [rad], delta_r [rad], M_z [N m], a_x,m [m/s^2])
     :param mu: friction coefficient the filter assumes, scalar or (N,)
     :param params: nominal ``VehicleParams`` or packed rows
-    :return: ``f`` (N, 3), ``F`` (N, 3, 3) = df/dx, ``h`` (N, 2), ``H`` (N, 2, 3)
+    :return: ``f`` (N, 4), ``F`` (N, 4, 4) = df/dx, ``h`` (N, 2), ``H`` (N, 2, 4) (theta's
+        row of f and F is 0)
     """
-    x_ = _rows("x", x, 3)
+    x_ = _rows("x", x, NXH)
+    _check_theta(x_)
     n = x_.shape[0]
     u_ = _rows("u", u, 4, n)
     mu_ = _rows("mu", mu, 1, n)
     p = _param_rows(params, n)
-    out = np.empty((n, 16))
+    out = np.empty((n, 20))
     _model_batch(x_, u_, mu_, p, out)
-    H = np.zeros((n, 2, 3))
-    H[:, 0, :] = out[:, 13:16]
+    f = np.zeros((n, NXH))
+    f[:, 0:3] = out[:, 0:3]
+    F = np.zeros((n, NXH, NXH))
+    F[:, 0:3, :] = out[:, 3:15].reshape(n, 3, NXH)
+    H = np.zeros((n, 2, NXH))
+    H[:, 0, :] = out[:, 16:20]
     H[:, 1, 1] = 1.0
-    return {
-        "f": out[:, 0:3].copy(),
-        "F": out[:, 3:12].reshape(n, 3, 3).copy(),
-        "h": np.stack([out[:, 12], x_[:, 1]], axis=1),
-        "H": H,
-    }
+    return {"f": f, "F": F, "h": np.stack([out[:, 15], x_[:, 1]], axis=1), "H": H}
 
 
 def ekf_step(
@@ -317,32 +375,39 @@ def ekf_step(
 ) -> tuple[np.ndarray, np.ndarray]:
     """One predict-update cycle for N vehicles (pure: returns new arrays).
 
-    :param x: (N, 3) estimates
-    :param P: (N, 3, 3) covariances
+    :param x: (N, 4) estimates (beta, r, v_x, theta)
+    :param P: (N, 4, 4) covariances
     :param u_prev: (N, 4) inputs of step k-1 (prediction)
     :param u_now: (N, 4) inputs of step k (measurement model)
     :param z: (N, 2) measurements (a_y [m/s^2], r [rad/s])
     :param mu: friction the filter assumes, scalar or (N,)
     :param params: nominal ``VehicleParams`` or packed rows
-    :param Q: (3, 3) diagonal process noise covariance
+    :param Q: (4, 4) diagonal process noise covariance (theta's entry may be 0: fixed
+        stiffness, with P's theta row and column 0)
     :param R: (2, 2) diagonal measurement noise covariance
     :param dt: filter step [s]
     :return: (x, P) after the update
     """
-    x_ = _rows("x", x, 3).copy()
+    x_ = _rows("x", x, NXH).copy()
+    _check_theta(x_)
     n = x_.shape[0]
     P_ = np.asarray(P, dtype=np.float64)
     if P_.ndim == 2:
         P_ = P_[None]
-    if P_.shape != (n, 3, 3) and P_.shape != (1, 3, 3):
-        raise ValueError(f"P must have shape (N, 3, 3), got {P_.shape}")
+    if P_.shape != (n, NXH, NXH) and P_.shape != (1, NXH, NXH):
+        raise ValueError(f"P must have shape (N, 4, 4), got {P_.shape}")
     if not np.all(np.isfinite(P_)):
         raise ValueError("P contains NaN or inf")
-    P_ = np.ascontiguousarray(np.broadcast_to(P_, (n, 3, 3))).copy()
+    P_ = np.ascontiguousarray(np.broadcast_to(P_, (n, NXH, NXH))).copy()
     q = np.ascontiguousarray(np.diag(np.asarray(Q, dtype=float)))
     rr = np.ascontiguousarray(np.diag(np.asarray(R, dtype=float)))
-    if q.shape != (3,) or rr.shape != (2,) or np.any(q <= 0) or np.any(rr <= 0):
-        raise ValueError("Q must be (3, 3) and R (2, 2), both with positive diagonals")
+    if (
+        q.shape != (NXH,) or rr.shape != (2,) or np.any(q[:3] <= 0) or not q[3] >= 0
+        or np.any(rr <= 0)
+    ):
+        raise ValueError(
+            "Q must be (4, 4) and R (2, 2), both with positive diagonals (Q's theta entry >= 0)"
+        )
     if not (math.isfinite(dt) and dt > 0):
         raise ValueError(f"dt={dt!r} must be > 0 s")
     ekf_batch(

@@ -86,43 +86,43 @@ def _check_speed(v: np.ndarray) -> None:
         raise ValueError(f"speed must be finite and > 0 m/s, got {v!r}")
 
 
-def linear_2dof_matrices(vehicle: object, v: float) -> tuple[np.ndarray, np.ndarray]:
-    """(A (2x2), B (2x2)) of the linear model at speed ``v`` [m/s]; B's columns are
+def linear_2dof_matrices(vehicle: object, v_mps: float) -> tuple[np.ndarray, np.ndarray]:
+    """(A (2x2), B (2x2)) of the linear model at speed ``v_mps`` [m/s]; B's columns are
     delta_f and delta_r.
 
     :param vehicle: a ``VehicleParams`` or packed parameter row
-    :param v: speed [m/s]
+    :param v_mps: speed [m/s]
     """
-    _check_speed(np.asarray(v))
+    _check_speed(np.asarray(v_mps))
     m, iz, a, b, cf, cr = _geom(vehicle)
     A = np.array(
         [
-            [-(cf + cr) / (m * v), -(a * cf - b * cr) / (m * v * v) - 1.0],
-            [-(a * cf - b * cr) / iz, -(a * a * cf + b * b * cr) / (iz * v)],
+            [-(cf + cr) / (m * v_mps), -(a * cf - b * cr) / (m * v_mps * v_mps) - 1.0],
+            [-(a * cf - b * cr) / iz, -(a * a * cf + b * b * cr) / (iz * v_mps)],
         ]
     )
-    B = np.array([[cf / (m * v), cr / (m * v)], [a * cf / iz, -b * cr / iz]])
+    B = np.array([[cf / (m * v_mps), cr / (m * v_mps)], [a * cf / iz, -b * cr / iz]])
     return A, B
 
 
-def steady_state_yaw_gain(vehicle: object, v: np.ndarray | float) -> np.ndarray:
-    """r / delta_f = v / (l (1 + K v^2)) [1/s] with delta_r = 0."""
-    v = np.asarray(v, dtype=float)
-    _check_speed(v)
+def steady_state_yaw_gain(vehicle: object, v_mps: np.ndarray | float) -> np.ndarray:
+    """r / delta_f = v_mps / (l (1 + K v_mps^2)) [1/s] with delta_r = 0."""
+    v_mps = np.asarray(v_mps, dtype=float)
+    _check_speed(v_mps)
     m, _, a, b, cf, cr = _geom(vehicle)
     ll = a + b
     k = m / ll**2 * (b / cf - a / cr)
-    return v / (ll * (1.0 + k * v * v))
+    return v_mps / (ll * (1.0 + k * v_mps * v_mps))
 
 
-def steady_state_sideslip_gain(vehicle: object, v: np.ndarray | float) -> np.ndarray:
-    """beta / delta_f = (b - a m v^2 / (C_r l)) / (l (1 + K v^2)) [-] with delta_r = 0."""
-    v = np.asarray(v, dtype=float)
-    _check_speed(v)
+def steady_state_sideslip_gain(vehicle: object, v_mps: np.ndarray | float) -> np.ndarray:
+    """beta / delta_f = (b - a m v_mps^2 / (C_r l)) / (l (1 + K v_mps^2)) [-] with delta_r = 0."""
+    v_mps = np.asarray(v_mps, dtype=float)
+    _check_speed(v_mps)
     m, _, a, b, cf, cr = _geom(vehicle)
     ll = a + b
     k = m / ll**2 * (b / cf - a / cr)
-    return (b - a * m * v * v / (cr * ll)) / (ll * (1.0 + k * v * v))
+    return (b - a * m * v_mps * v_mps / (cr * ll)) / (ll * (1.0 + k * v_mps * v_mps))
 
 
 @jit(inline="always")
@@ -137,10 +137,10 @@ def zero_sideslip_ratio_scalar(v: float, p: np.ndarray) -> float:
     return (-b + a * m * v * v / (cr * ll)) / (a + b * m * v * v / (cf * ll))
 
 
-def zero_sideslip_ratio(vehicle: object, v: np.ndarray | float) -> np.ndarray:
-    """delta_r / delta_f = (-b + a m v^2/(C_r l)) / (a + b m v^2/(C_f l)) [-]."""
-    v = np.asarray(v, dtype=float)
-    _check_speed(v)
+def zero_sideslip_ratio(vehicle: object, v_mps: np.ndarray | float) -> np.ndarray:
+    """delta_r / delta_f = (-b + a m v_mps^2/(C_r l)) / (a + b m v_mps^2/(C_f l)) [-]."""
+    v_mps = np.asarray(v_mps, dtype=float)
+    _check_speed(v_mps)
     m, _, a, b, cf, cr = _geom(vehicle)
     ll = a + b
-    return (-b + a * m * v * v / (cr * ll)) / (a + b * m * v * v / (cf * ll))
+    return (-b + a * m * v_mps * v_mps / (cr * ll)) / (a + b * m * v_mps * v_mps / (cf * ll))

@@ -37,6 +37,7 @@ __all__ = [
     "brush_lateral_force",
     "brush_lateral_force_derivative",
     "brush_saturation_angle",
+    "brush_slip_for_force",
     "friction_reduction",
     "linear_lateral_force",
     "unitire_forces",
@@ -219,7 +220,7 @@ def _prepare(names: tuple[str, ...], *arrays: object) -> list[np.ndarray]:
     for name, a in zip(names, arrs):
         if not np.all(np.isfinite(a)):
             raise ValueError(f"{name} contains NaN or inf: {a!r}")
-    return [np.ascontiguousarray(np.atleast_1d(a)) for a in np.broadcast_arrays(*arrs)]
+    return [np.atleast_1d(np.array(a, dtype=np.float64, copy=True, order="C")) for a in np.broadcast_arrays(*arrs)]
 
 
 def _shape(*arrays: Any) -> tuple[int, ...]:
@@ -317,6 +318,27 @@ def brush_saturation_angle(
     _check_load(fz_, mu_, c_, "C")
     sat = np.arctan(3.0 * mu_ * fz_ * friction_reduction(fx_, fz_, mu_) / c_)
     return sat.reshape(_shape(fz, mu, c, fx))
+
+
+def brush_slip_for_force(
+    fy: np.ndarray | float, capacity: np.ndarray | float, c: np.ndarray | float
+) -> np.ndarray:
+    """The slip angle [rad] at which a brush tire (or axle) of lateral capacity
+    ``capacity`` = mu F_z kappa [N] and cornering stiffness ``c`` [N/rad] gives the lateral
+    force ``fy`` [N]: the inverse of the Fiala model, which with z_s = 3 D / C reads
+    F_y = -D sign(z) (1 - (1 - |z| / z_s)^3) for |z| < z_s, so
+    |z| = z_s (1 - (1 - |F_y| / D)^(1/3)) and alpha = -sign(F_y) arctan|z|. A force at or
+    beyond the capacity gives the saturation angle alpha_sat = arctan(z_s).
+
+    :param fy: lateral force [N]
+    :param capacity: mu F_z kappa [N], > 0
+    :param c: cornering stiffness [N/rad], > 0
+    """
+    fy_ = np.asarray(fy, dtype=np.float64)
+    d = np.maximum(np.asarray(capacity, dtype=np.float64), 1.0e-9)
+    zs = 3.0 * d / np.asarray(c, dtype=np.float64)
+    q = np.minimum(np.abs(fy_) / d, 1.0)
+    return -np.sign(fy_) * np.arctan(zs * (1.0 - np.cbrt(1.0 - q)))
 
 
 def unitire_forces(

@@ -116,6 +116,7 @@ class TaskCore:
         reward: RewardFunction | Callable[..., Mapping[str, np.ndarray]] | None,
         curriculum: Curriculum | Mapping[str, Any] | None,
         spin_beta_limit: float,
+        plant: str | VehicleParams | None = None,
     ) -> None:
         n = check_int("num_envs", num_envs, 1, 1 << 24)
         self.num_envs = n
@@ -190,7 +191,13 @@ class TaskCore:
             if m is not None:
                 self.template[i], self.tab[i] = m.to_arrays(tlen)
         self.pn = np.ascontiguousarray(np.stack([v.to_array() for v in vehicles]))
-        self.p = self.pn.copy()
+        self.plant = None if plant is None else load_vehicle(plant)
+        if self.plant is not None:
+            check_integrable(self.plant, self.dt, self.curriculum if self.random else None)
+            self.pb = np.ascontiguousarray(np.stack([self.plant.to_array()] * n))
+        else:
+            self.pb = self.pn.copy()
+        self.p = self.pb.copy()
         self.cfg = np.zeros(K.NCFG)
         self.cfg[K.C_BETA_LIMIT] = float(spin_beta_limit)
         self.cfg[K.C_TRUE_STATE] = 1.0 if observe_true_state else 0.0
@@ -214,8 +221,8 @@ class TaskCore:
         self.scen = self.template.copy()
         self.x = np.zeros((n, L.NX))
         self.act = np.zeros((n, L.NA))
-        self.xh = np.zeros((n, 3))
-        self.P = np.zeros((n, 3, 3))
+        self.xh = np.zeros((n, 4))
+        self.P = np.zeros((n, 4, 4))
         self.ecu = np.zeros((n, V.NE))
         self.aux = np.zeros((n, K.NAUX))
         self.out = np.zeros((n, L.NO))
@@ -258,7 +265,7 @@ class TaskCore:
         self.rew = self.rew.copy()
         K.env_reset(
             mask, self.key, self.episode, self.step_count, self.scen, self.tab, self.template,
-            self.p, self.pn, self.cfg, self.cu, self.vc, self.x, self.act, self.xh, self.P,
+            self.p, self.pb, self.pn, self.cfg, self.cu, self.vc, self.x, self.act, self.xh, self.P,
             self.ecu, self.aux, self.out, self.env, self.obs, self.info, self.rew,
         )
 
@@ -272,7 +279,7 @@ class TaskCore:
         self.rew = np.zeros((self.num_envs, len(self.reward_names))) if not builtin else np.empty_like(self.rew)
         finite = K.env_step(
             self.cmd, autoreset, self.key, self.episode, self.step_count, self.scen, self.tab,
-            self.template, self.p, self.pn, self.cfg, self.cu, self.vc, self.rw, self.x, self.act,
+            self.template, self.p, self.pb, self.pn, self.cfg, self.cu, self.vc, self.rw, self.x, self.act,
             self.xh, self.P, self.ecu, self.aux, self.out, self.env, self.obs, self.info, self.rew,
             self.reward, self.terminated, self.truncated,
         )
@@ -323,7 +330,7 @@ class TaskCore:
 
     STATE_ARRAYS = (
         "key", "episode", "step_count", "scen", "tab", "p", "x", "act", "xh", "P", "ecu", "aux", "out",
-        "env", "obs", "info", "rew", "reward", "terminated", "truncated", "cmd",
+        "env", "obs", "info", "rew", "reward", "terminated", "truncated", "cmd", "pb",
     )
 
     def get_state(self) -> dict[str, Any]:

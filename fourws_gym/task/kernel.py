@@ -152,12 +152,14 @@ def transition_row(
 @jit
 def env_reset(
     mask: np.ndarray, key: np.ndarray, episode: np.ndarray, step: np.ndarray,
-    scen: np.ndarray, tab: np.ndarray, template: np.ndarray, p: np.ndarray, pn: np.ndarray,
-    cfg: np.ndarray, cu: np.ndarray, vc: np.ndarray, x: np.ndarray, act: np.ndarray,
+    scen: np.ndarray, tab: np.ndarray, template: np.ndarray, p: np.ndarray, pb: np.ndarray,
+    pn: np.ndarray, cfg: np.ndarray, cu: np.ndarray, vc: np.ndarray, x: np.ndarray, act: np.ndarray,
     xh: np.ndarray, P: np.ndarray, ecu: np.ndarray, aux: np.ndarray, out: np.ndarray,
     env: np.ndarray, obs: np.ndarray, info: np.ndarray, rew_terms: np.ndarray,
 ) -> None:
-    """Reset the envs where ``mask`` is true (``episode`` must already be set)."""
+    """Reset the envs where ``mask`` is true (``episode`` must already be set). The plant
+    ``p`` is the plant vehicle ``pb`` (the nominal ``pn`` unless the env was given another
+    plant) with this episode's randomization; the ECU keeps ``pn``."""
     for i in range(mask.shape[0]):
         if not mask[i]:
             continue
@@ -168,13 +170,13 @@ def env_reset(
             for j in range(s.shape[0]):
                 s[j] = template[i, j]
         for j in range(L.NP):
-            p[i, j] = pn[i, j]
-        p[i, L.P_M] = pn[i, L.P_M] * s[M.S_RAND_M]
-        p[i, L.P_IZ] = pn[i, L.P_IZ] * s[M.S_RAND_IZ]
-        p[i, L.P_A] = pn[i, L.P_A] - s[M.S_RAND_A]
-        p[i, L.P_B] = pn[i, L.P_B] + s[M.S_RAND_A]
-        p[i, L.P_CF] = pn[i, L.P_CF] * s[M.S_RAND_CF]
-        p[i, L.P_CR] = pn[i, L.P_CR] * s[M.S_RAND_CR]
+            p[i, j] = pb[i, j]
+        p[i, L.P_M] = pb[i, L.P_M] * s[M.S_RAND_M]
+        p[i, L.P_IZ] = pb[i, L.P_IZ] * s[M.S_RAND_IZ]
+        p[i, L.P_A] = pb[i, L.P_A] - s[M.S_RAND_A]
+        p[i, L.P_B] = pb[i, L.P_B] + s[M.S_RAND_A]
+        p[i, L.P_CF] = pb[i, L.P_CF] * s[M.S_RAND_CF]
+        p[i, L.P_CR] = pb[i, L.P_CR] * s[M.S_RAND_CR]
         step[i] = 0
         for j in range(L.NX):
             x[i, j] = 0.0
@@ -199,7 +201,7 @@ def env_reset(
 def env_step(
     action: np.ndarray, autoreset: np.ndarray, key: np.ndarray, episode: np.ndarray,
     step: np.ndarray, scen: np.ndarray, tab: np.ndarray, template: np.ndarray, p: np.ndarray,
-    pn: np.ndarray, cfg: np.ndarray, cu: np.ndarray, vc: np.ndarray, rw: np.ndarray,
+    pb: np.ndarray, pn: np.ndarray, cfg: np.ndarray, cu: np.ndarray, vc: np.ndarray, rw: np.ndarray,
     x: np.ndarray, act: np.ndarray, xh: np.ndarray, P: np.ndarray, ecu: np.ndarray,
     aux: np.ndarray, out: np.ndarray, env: np.ndarray, obs: np.ndarray, info: np.ndarray,
     rew_terms: np.ndarray, reward: np.ndarray, terminated: np.ndarray, truncated: np.ndarray,
@@ -226,7 +228,7 @@ def env_step(
             episode[i] += 1
             env_reset(
                 one, key[i : i + 1], episode[i : i + 1], step[i : i + 1], scen[i : i + 1],
-                tab[i : i + 1], template[i : i + 1], p[i : i + 1], pn[i : i + 1], cfg, cu, vc,
+                tab[i : i + 1], template[i : i + 1], p[i : i + 1], pb[i : i + 1], pn[i : i + 1], cfg, cu, vc,
                 x[i : i + 1], act[i : i + 1], xh[i : i + 1], P[i : i + 1], ecu[i : i + 1],
                 aux[i : i + 1], out[i : i + 1], env[i : i + 1], obs[i : i + 1], info[i : i + 1],
                 rew_terms[i : i + 1],
