@@ -109,6 +109,16 @@ def _find_model(path: Path) -> tuple[Path, Path | None, str, dict[str, Any]]:
     return path, (norm if norm.exists() else None), algo, config
 
 
+def _find_es_policy(path: Path) -> Path | None:
+    """The directory of an ES policy (``policy.npz``; :mod:`agents.es`) at ``path``, or None."""
+    if path.is_file():
+        return path.parent if path.name == "policy.npz" else None
+    for cand in (path, path / "best", path / "final"):
+        if (cand / "policy.npz").exists() and not (cand / "model.zip").exists():
+            return cand
+    return None
+
+
 def _sniff_algo(path: Path) -> str:
     import zipfile
 
@@ -165,8 +175,9 @@ def _train_config(config: dict[str, Any], where: str) -> Any:
 
 
 def load_agent(path: str | Path, symmetric: bool | None = None, name: str | None = None) -> Agent:
-    """Load a trained agent (SB3 zip with its normalization and training config, or an
-    exported RLlib ``.pt``) with the env stack it was trained on.
+    """Load a trained agent (SB3 zip with its normalization and training config, an ES
+    residual's ``policy.npz`` (:mod:`agents.es`) with its config, or an exported RLlib
+    ``.pt``) with the env stack it was trained on.
 
     :param path: directory or model file
     :param symmetric: wrap in :class:`~fourws_gym.mirror.MirrorSymmetricPolicy` (None: as
@@ -183,6 +194,18 @@ def load_agent(path: str | Path, symmetric: bool | None = None, name: str | None
         if symmetric:
             policy = MirrorSymmetricPolicy(policy)
         return Agent(name or path.stem, policy, None)
+    es_dir = _find_es_policy(path)
+    if es_dir is not None:
+        import yaml
+
+        from agents.es import MLPResidual
+
+        cfg_path = next((c for c in (es_dir / "config.yaml", es_dir.parent / "config.yaml") if c.exists()), None)
+        if cfg_path is None:
+            raise ValueError(f"{es_dir}: an ES policy needs its training config.yaml (residual scale and base)")
+        config = yaml.safe_load(cfg_path.read_text()) or {}
+        # mirror-symmetric by construction: no wrapper needed
+        return Agent(name or es_dir.name, MLPResidual.load(es_dir), _train_config(config, str(es_dir)))
     from stable_baselines3 import PPO, SAC
 
     model_path, norm_path, algo, config = _find_model(path)

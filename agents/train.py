@@ -1,6 +1,8 @@
-"""Train an agent on FourWS-v0 with stable-baselines3 (PPO or SAC).
+"""Train an agent on FourWS-v0: stable-baselines3 PPO or SAC, or evolution strategies for a
+residual on AnalyticFourWS (``algo: es``, :mod:`agents.es`: the shipped agent's recipe).
 
-    python -m agents.train --config configs/train/ppo.yaml [--seed 1] [--total-timesteps N]
+    python -m agents.train --config configs/train/es_residual.yaml [--seed 1] [--total-timesteps N]
+    python -m agents.train --config configs/train/ppo.yaml
     python -m agents.train --resume runs/FourWS-v0__ppo__0__20261212-183000
 
 Read top to bottom: config (validated before anything runs) -> run directory -> env (the
@@ -49,7 +51,8 @@ class TrainConfig:
     """Training configuration (the YAML's keys; unknown keys are errors).
 
     :param env_id: only ``FourWS-v0`` (FourWSTrack-v0 trains through its own Gymnasium API)
-    :param algo: ``ppo`` or ``sac``
+    :param algo: ``ppo``, ``sac`` or ``es`` (:mod:`agents.es`; needs ``residual_scale`` > 0;
+        ``n_envs`` is then unused: the population's batch is pairs x episodes)
     :param total_timesteps: environment steps in total
     :param n_envs: parallel sub-envs (one batched core)
     :param seed: run seed (env sub-env i: seed + i; the model's seed)
@@ -75,11 +78,12 @@ class TrainConfig:
     :param wrappers: Gymnasium wrappers applied to the training, validation and evaluation
         envs, in order (``entry_point``, ``kwargs``; single-env wrappers before vector ones)
     :param info_keys: info keys passed to SB3 per step (the callbacks need the defaults)
-    :param algo_kwargs: SB3 constructor arguments of ``algo`` (their exact names)
+    :param algo_kwargs: SB3 constructor arguments of ``algo`` (their exact names); for ``es``
+        the fields of :class:`agents.es.ESSettings`
     """
 
     env_id: str
-    algo: Literal["ppo", "sac"]
+    algo: Literal["ppo", "sac", "es"]
     total_timesteps: int
     n_envs: int
     seed: int
@@ -103,8 +107,10 @@ class TrainConfig:
     def __post_init__(self) -> None:
         if self.env_id != "FourWS-v0":
             raise ValueError(f"env_id={self.env_id!r} is not supported; valid: ['FourWS-v0']")
-        if self.algo not in ("ppo", "sac"):
-            raise ValueError(f"algo={self.algo!r} is not valid; valid: ['ppo', 'sac']")
+        if self.algo not in ("ppo", "sac", "es"):
+            raise ValueError(f"algo={self.algo!r} is not valid; valid: ['ppo', 'sac', 'es']")
+        if self.algo == "es" and self.residual_scale <= 0:
+            raise ValueError("algo='es' trains a residual on AnalyticFourWS: set residual_scale > 0 (e.g. 0.5)")
         check_range("total_timesteps", self.total_timesteps, 1, 1.0e10)
         check_range("n_envs", self.n_envs, 1, 65536)
         check_range("seed", self.seed, 0, 2**31)
@@ -153,6 +159,11 @@ def load_config(path: str | Path, overrides: dict[str, Any] | None = None) -> Tr
 def _check_algo_kwargs(cfg: TrainConfig, where: str) -> None:
     """Every SB3 argument's name, type and range (:mod:`agents.sb3_args`), before anything
     is created."""
+    if cfg.algo == "es":
+        from agents.es import settings
+
+        settings(cfg.algo_kwargs, f"{where}: algo_kwargs")
+        return
     from agents.sb3_args import parse_algo_kwargs
 
     parse_algo_kwargs(cfg.algo, cfg.algo_kwargs, cfg.n_envs, where)
@@ -355,19 +366,26 @@ def make_callbacks(cfg: TrainConfig, run: Path, env: Any, resumed: dict[str, Any
 
 
 def validate(model: Any, env: Any, cfg: TrainConfig) -> dict[str, float]:
-    """Deterministic policy on the fixed validation episodes (random curriculum, seeds
-    20 000 + 1000 s + j), through the run's env stack."""
+    """The SB3 model (with the training env's normalization) on the validation episodes
+    (:func:`validate_policy`)."""
     from stable_baselines3.common.vec_env import VecNormalize
 
     from agents.policies import NormalizedPolicy
-    from fourws_gym.evaluation import rollout
-    from fourws_gym.mirror import MirrorSymmetricPolicy
 
     norm = None
     if isinstance(env, VecNormalize):
         norm = {"mean": env.obs_rms.mean, "var": env.obs_rms.var, "clip_obs": env.clip_obs, "epsilon": env.epsilon}
-    policy: Any = NormalizedPolicy(model, norm)
-    if cfg.symmetric:
+    return validate_policy(NormalizedPolicy(model, norm), cfg, symmetric=cfg.symmetric)
+
+
+def validate_policy(policy: Any, cfg: TrainConfig, symmetric: bool = False) -> dict[str, float]:
+    """Deterministic policy (SB3 ``predict`` on the env stack's observation) on the fixed
+    validation episodes (random curriculum, seeds 20 000 + 1000 s + j), through the run's env
+    stack; ``symmetric`` wraps it in :class:`~fourws_gym.mirror.MirrorSymmetricPolicy`."""
+    from fourws_gym.evaluation import rollout
+    from fourws_gym.mirror import MirrorSymmetricPolicy
+
+    if symmetric:
         policy = MirrorSymmetricPolicy(policy)
     keys = [VALIDATION_SEED + 1000 * s + j for s in cfg.eval_seeds for j in range(cfg.eval_episodes)]
     venv = make_env(cfg, len(keys))
@@ -442,6 +460,10 @@ def train(
     from agents.checkpoint import load_checkpoint
 
     torch.set_num_threads(cfg.torch_threads)
+    if cfg.algo == "es":
+        from agents.es import train_es
+
+        return train_es(cfg, run, resume=resume_from is not None, progress_bar=progress_bar)
     cls = _algo_class(cfg.algo)
     env = build_env(cfg)
     resumed = None
@@ -531,8 +553,11 @@ def main(argv: list[str] | None = None) -> int:
             if not (run / "config.yaml").exists():
                 raise ValueError(f"{run}: not a run directory (no config.yaml)")
             cfg = load_config(run / "config.yaml", overrides)
-            ckpt = latest_checkpoint(run)
-            if ckpt is not None:
+            if cfg.algo == "es":
+                ckpt = run if (run / "checkpoints" / "es_state.npz").exists() else None
+            else:
+                ckpt = latest_checkpoint(run)
+            if ckpt is not None and cfg.algo != "es":
                 from agents.checkpoint import _verify
 
                 _verify(ckpt)

@@ -1,0 +1,169 @@
+"""agents.es: the ES residual recipe (policy symmetry, start at the base, config errors,
+exact resume after SIGKILL, loading through agents.policies)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from agents.es import MLPResidual, init_theta, n_params, settings
+from agents.policies import load_agent
+from agents.train import load_config, main
+from fourws_gym.controllers import AnalyticFourWS
+from fourws_gym.envs.vector_env import FourWSVectorEnv
+from fourws_gym.mirror import mirror_observation
+
+ROOT = Path(__file__).resolve().parent.parent
+
+TINY_ES = {
+    "env_id": "FourWS-v0",
+    "algo": "es",
+    "seed": 0,
+    "residual_scale": 0.5,
+    "n_envs": 1,
+    "total_timesteps": 40_000,
+    "eval_interval": 15_000,
+    "eval_seeds": [0],
+    "eval_episodes": 3,
+    "symmetric": False,
+    "resume_interval_s": 0.0,
+    "env_kwargs": {"vehicle": "sedan", "actuators": "front_rear", "scenario": "random", "randomize_vehicle": True},
+    "algo_kwargs": {"hidden": 4, "pairs": 2, "episodes": 2, "sigma": 0.1, "lr": 0.05, "stats_episodes": 4},
+}
+
+
+def write(tmp: Path, cfg: dict, name: str = "cfg.yaml") -> Path:  # type: ignore[type-arg]
+    p = tmp / name
+    p.write_text(yaml.safe_dump(cfg))
+    return p
+
+
+def _run_dir(runs: Path) -> Path:
+    dirs = [d for d in runs.iterdir() if d.is_dir()]
+    assert len(dirs) == 1, dirs
+    return dirs[0]
+
+
+def test_shipped_es_config_validates() -> None:
+    cfg = load_config(ROOT / "configs" / "train" / "es_residual.yaml")
+    assert cfg.algo == "es" and cfg.residual_scale > 0
+    settings(cfg.algo_kwargs)
+
+
+def test_residual_is_mirror_symmetric() -> None:
+    rng = np.random.default_rng(3)
+    n_obs, hidden, n_act = 16, 8, 2
+    theta = rng.standard_normal(n_params(n_obs, hidden, n_act))
+    env = FourWSVectorEnv(6, vehicle="sedan", scenario="random")
+    obs, _ = env.reset(seed=0)
+    for _ in range(50):
+        obs, *_ = env.step(env.action_space.sample())
+    mu = rng.standard_normal(n_obs) * 0.1
+    from fourws_gym.mirror import OBS_MIRROR
+
+    mu = np.where(OBS_MIRROR < 0, 0.0, mu)  # as observation_stats gives (mirror-augmented)
+    pol = MLPResidual(theta, hidden, mu, np.ones(n_obs), n_act)
+    a, _ = pol.predict(obs)
+    b, _ = pol.predict(mirror_observation(obs))
+    np.testing.assert_allclose(b, -a, atol=1e-6)
+    assert np.abs(a).max() > 1e-3  # not trivially zero
+
+
+def test_initial_policy_is_exactly_the_base(tmp_path: Path) -> None:
+    """Zero output layer: the agent's applied actions equal AnalyticFourWS's."""
+    cfg = load_config(write(tmp_path, TINY_ES))
+    from agents.train import make_env
+
+    n_obs, hidden = 16, 4
+    theta = init_theta(np.random.default_rng(0), n_obs, hidden, 2)
+    pol = MLPResidual(theta, hidden, np.zeros(n_obs), np.ones(n_obs), 2)
+    env = make_env(cfg, 4)
+    obs, _ = env.reset(seed=5)
+    base = AnalyticFourWS("sedan", "front_rear")
+    for _ in range(30):
+        a, _ = pol.predict(obs)
+        np.testing.assert_array_equal(a, 0.0)
+        applied, base_a = env.compose(obs, a)
+        np.testing.assert_allclose(applied, np.clip(base.predict(obs)[0], -1, 1), atol=1e-6)
+        obs, *_ = env.step(a)
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"algo_kwargs": {**TINY_ES["algo_kwargs"], "hiden": 4}}, r"hiden"),
+        ({"algo_kwargs": {**TINY_ES["algo_kwargs"], "sigma": -1.0}}, r"sigma"),
+        ({"algo_kwargs": {**TINY_ES["algo_kwargs"], "pairs": 0}}, r"pairs"),
+        ({"residual_scale": 0.0}, r"residual_scale"),
+    ],
+)
+def test_bad_es_config_names_the_field(tmp_path: Path, change: dict, message: str) -> None:  # type: ignore[type-arg]
+    with pytest.raises(ValueError, match=message):
+        load_config(write(tmp_path, {**TINY_ES, **change}))
+
+
+def _cmd(args: list[str]) -> list[str]:
+    return [sys.executable, "-m", "agents.train", "--no-progress-bar", *args]
+
+
+@pytest.mark.slow
+def test_es_run_killed_and_resumed_ends_bit_for_bit(tmp_path: Path) -> None:
+    """SIGKILL once the ES state has been checkpointed, then --resume: the final parameters,
+    the validation record and the step count equal an uninterrupted run's."""
+    path = write(tmp_path, TINY_ES)
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
+    ref = tmp_path / "ref"
+    subprocess.run(_cmd(["--config", str(path), "--runs-dir", str(ref)]), check=True, cwd=ROOT, env=env, timeout=600)
+    ref_run = _run_dir(ref)
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    proc = subprocess.Popen(_cmd(["--config", str(path), "--runs-dir", str(runs)]), cwd=ROOT, env=env)
+    killed = False
+    deadline = time.time() + 600
+    while time.time() < deadline and proc.poll() is None:
+        dirs = list(runs.iterdir())
+        if dirs:
+            st = dirs[0] / "checkpoints" / "es_state.npz"
+            if st.exists() and int(np.load(st)["generation"]) >= 2:
+                os.kill(proc.pid, signal.SIGKILL)
+                killed = True
+                break
+        time.sleep(0.01)
+    proc.wait(timeout=60)
+    assert killed, "the run ended before it could be killed"
+    run = _run_dir(runs)
+    assert not (run / "done.json").exists()
+    out = subprocess.run(_cmd(["--resume", str(run)]), check=True, cwd=ROOT, env=env, timeout=600,
+                         capture_output=True, text=True)
+    assert "resuming" in out.stdout
+    assert (run / "done.json").read_text() == (ref_run / "done.json").read_text()
+    a, b = np.load(run / "final" / "policy.npz"), np.load(ref_run / "final" / "policy.npz")
+    for k in ("theta", "mu", "sd"):
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    assert (run / "eval.csv").read_text() == (ref_run / "eval.csv").read_text()
+
+
+def test_trained_es_agent_loads_and_evaluates(tmp_path: Path) -> None:
+    """A short run's final/ loads with load_agent, its env stack adds the base, and the
+    benchmark's evaluation runs it on the vehicle it never saw."""
+    cfg = {**TINY_ES, "total_timesteps": 8_000, "eval_interval": 100_000}
+    runs = tmp_path / "runs"
+    assert main(["--config", str(write(tmp_path, cfg)), "--runs-dir", str(runs), "--no-progress-bar"]) == 0
+    run = _run_dir(runs)
+    for f in ("config.yaml", "eval.csv", "learning_curve.png", "done.json", "final/policy.npz", "best/policy.npz"):
+        assert (run / f).exists(), f
+    assert list((run / "tb").rglob("events.out.tfevents.*"))
+    agent = load_agent(run / "final")
+    assert isinstance(agent.policy, MLPResidual) and agent.config.residual_scale == 0.5
+    from fourws_gym.evaluation import evaluate
+
+    res = evaluate(agent, vehicle="4wdev", scenarios=["iso7401_step"], seeds=[0], make_env=agent.make_env)
+    assert np.isfinite(res["iso7401_step"].metrics["max_abs_beta_deg"])
