@@ -1,7 +1,8 @@
 """The EKF's sideslip error when the plant's cornering stiffness differs from the ECU's model.
 
     python -m agents.ekf_mismatch [--seeds 3] [--vehicle sedan] [--friction true|estimate]
-                                  [--fixed-stiffness] [--theta] [--tune]
+                                  [--filter adaptive|fixed|previous] [--theta] [--tune]
+                                  [--curriculum N]
 
 The ECU's EKF uses the nominal vehicle; the plant (``FourWSEnv(plant=...)``) has both axles'
 cornering stiffness scaled by 0.8, 1.0 and 1.2. The test set: sines from the linear range to
@@ -14,10 +15,14 @@ estimator's value instead (0.3 s lag, +-5 % per-episode bias). Prints the beta R
 stiffness factor.
 
 The EKF adapts a cornering-stiffness scale theta (``EKFParams.stiffness_process_noise_std``);
-``--fixed-stiffness`` runs the fixed-stiffness filter (noise 0) instead, ``--theta`` adds a
-table of theta at the end of each maneuver (its spread over the noise seeds in brackets).
-``--tune`` prints instead the grid the theta noise and initial std were chosen on: sines of
-the training curriculum's kind (:func:`tuning_set`), not the test set.
+``--filter fixed`` runs the fixed-stiffness filter (noise 0) with today's other noise,
+``--filter previous`` the filter as it was before the adaptation (fixed stiffness, beta
+process noise 2e-3: bit for bit the former 3-state filter); ``--theta`` adds a table of
+theta at the end of each maneuver (its spread over the noise seeds in brackets).
+``--tune`` prints instead the grid the filter's noise defaults were chosen on (beta's process
+noise, theta's process noise and initial std): sines of the training curriculum's kind
+(:func:`tuning_set`), not the test set; ``--curriculum N`` the beta RMSE over N episodes of
+the training curriculum itself (randomized plant, each axle's stiffness on its own).
 """
 
 from __future__ import annotations
@@ -38,6 +43,13 @@ from fourws_gym.scenarios import steer_for_lateral_accel_deg
 
 FACTORS = (0.8, 1.0, 1.2)
 FRICTION_MODES = ("true", "estimate")
+# the filter before the stiffness adaptation, exactly (zero stiffness noise: the 3-state filter)
+PREVIOUS = fw.EKFParams(process_noise_std=(2.0e-3, 5.0e-3, 2.0e-2), stiffness_process_noise_std=0.0)
+FILTERS = {
+    "adaptive": fw.EKFParams(),
+    "fixed": fw.EKFParams(stiffness_process_noise_std=0.0),
+    "previous": PREVIOUS,
+}
 
 
 def test_set(vehicle: fw.VehicleParams) -> list[M.Maneuver]:
@@ -180,47 +192,110 @@ def _print_table(title: str, table: dict[float, dict[str, str]], worst: dict[flo
 
 
 def tune(veh: fw.VehicleParams, seeds: range, friction: str) -> None:
-    """The grid of (theta process noise, theta initial std) on :func:`tuning_set`: mean and
-    worst beta RMSE [deg] over the tuning sines per stiffness factor."""
+    """The grid the defaults were chosen on: beta's process noise x (theta process noise,
+    theta initial std) on :func:`tuning_set`; mean and worst beta RMSE [deg] over the tuning
+    sines per stiffness factor (r's and v_x's noise and R at their defaults)."""
     mans = tuning_set(veh)
-    print(f"tuning grid, {veh.name}, {len(mans)} training-like sines x {len(seeds)} seeds, friction {friction!r}")
-    print("| theta noise/step | theta std0 | " + " | ".join(f"mean x{f:g} | worst x{f:g}" for f in FACTORS) + " | mean of means |")
-    print("|---|---|" + "---|---|" * len(FACTORS) + "---|")
-    grid = [(0.0, 0.0)] + [(q, s) for q in (2.5e-4, 5e-4, 1e-3, 2e-3, 4e-3) for s in (0.05, 0.1, 0.2)]
+    print(
+        f"tuning grid, {veh.name}, {len(mans)} training-like sines x {len(seeds)} seeds, "
+        f"friction {friction!r}; beta RMSE [deg]"
+    )
+    head = " | ".join(f"mean x{f:g} | worst x{f:g}" for f in FACTORS)
+    print(f"| beta noise | theta noise | theta std0 | {head} | mean of means |")
+    print("|---|---|---|" + "---|---|" * len(FACTORS) + "---|")
     base = fw.EKFParams()
-    for q, s in grid:
-        ekf = dataclasses.replace(base, stiffness_process_noise_std=q, stiffness_initial_std=s)
-        cells, means = [], []
-        for f in FACTORS:
-            r = list(beta_rmse(veh, f, seeds, ekf, friction, mans).values())
-            means.append(float(np.mean(r)))
-            cells.append(f"{np.mean(r):.3f} | {np.max(r):.3f}")
-        print(f"| {q:g} | {s:g} | " + " | ".join(cells) + f" | {np.mean(means):.3f} |", flush=True)
+    pairs = [(0.0, 0.0)] + [(q, s) for q in (2.5e-4, 1e-3, 4e-3) for s in (0.05, 0.1, 0.15, 0.2)]
+    for qb in (2e-3, 5e-4, 2e-4, 1e-4):
+        for q, s in pairs:
+            ekf = dataclasses.replace(
+                base,
+                process_noise_std=(qb, *base.process_noise_std[1:]),
+                stiffness_process_noise_std=q,
+                stiffness_initial_std=s,
+            )
+            cells, means = [], []
+            for f in FACTORS:
+                r = list(beta_rmse(veh, f, seeds, ekf, friction, mans).values())
+                means.append(float(np.mean(r)))
+                cells.append(f"{np.mean(r):.3f} | {np.max(r):.3f}")
+            print(f"| {qb:g} | {q:g} | {s:g} | " + " | ".join(cells) + f" | {np.mean(means):.3f} |", flush=True)
+
+
+def curriculum_check(veh: fw.VehicleParams, n: int, friction: str) -> None:
+    """beta RMSE [deg] over ``n`` episodes of the training curriculum (``scenario="random"``:
+    randomized plant, each axle's stiffness +-20 % on its own, mass, inertia and CoG; friction
+    jumps; the analytic 4WS controller driving): the previous defaults, the fixed-stiffness
+    filter with today's noise, and today's adaptive filter."""
+    cands = {
+        "previous (fixed stiffness, beta noise 2e-3)": FILTERS["previous"],
+        "fixed stiffness, today's noise": FILTERS["fixed"],
+        "adaptive stiffness (today's defaults)": FILTERS["adaptive"],
+    }
+    print(f"training curriculum, {veh.name}, {n} episodes, AnalyticFourWS, friction {friction!r}; beta RMSE [deg]")
+    print("| filter | mean | median | p90 | max | episodes > previous + 0.2 |")
+    print("|---|---|---|---|---|---|")
+    ref = None
+    for name, ekf in cands.items():
+        env = fw.FourWSVectorEnv(
+            n, vehicle=veh, scenario="random", randomize_vehicle=True, friction_estimator={"mode": friction}, ekf=ekf
+        )
+        roll = rollout(fw.AnalyticFourWS(veh), env, seed=1000)
+        r = np.array(
+            [
+                math.sqrt(float(np.mean(np.degrees(ep["beta"][1:] - ep["beta_hat"][1:]) ** 2)))
+                for ep in (roll.episode(i) for i in range(n))
+            ]
+        )
+        env.close()
+        ref = r if ref is None else ref
+        print(
+            f"| {name} | {r.mean():.3f} | {np.median(r):.3f} | {np.percentile(r, 90):.3f} | {r.max():.2f} | "
+            f"{np.mean(r > ref + 0.2):.1%} |",
+            flush=True,
+        )
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--vehicle", default="sedan")
-    ap.add_argument("--friction", choices=FRICTION_MODES, default="true",
-                    help="friction the ECU is given: the true one, or the friction estimator's")
-    ap.add_argument("--fixed-stiffness", action="store_true",
-                    help="the fixed-stiffness EKF (stiffness_process_noise_std = 0)")
+    ap.add_argument(
+        "--friction",
+        choices=FRICTION_MODES,
+        default="true",
+        help="friction the ECU is given: the true one, or the friction estimator's",
+    )
+    ap.add_argument(
+        "--filter",
+        choices=tuple(FILTERS),
+        default="adaptive",
+        help="adaptive: EKFParams(); fixed: stiffness_process_noise_std = 0; previous: the filter before "
+        "the stiffness adaptation (fixed stiffness, beta process noise 2e-3)",
+    )
     ap.add_argument("--theta", action="store_true", help="also print theta at the end of each maneuver")
-    ap.add_argument("--tune", action="store_true", help="print the theta tuning grid instead")
+    ap.add_argument("--tune", action="store_true", help="print the tuning grid instead")
+    ap.add_argument(
+        "--curriculum",
+        type=int,
+        default=0,
+        metavar="N",
+        help="print instead the beta RMSE over N training-curriculum episodes",
+    )
     args = ap.parse_args(argv)
     veh = fw.load_vehicle(args.vehicle)
     seeds = range(args.seeds)
     if args.tune:
         tune(veh, seeds, args.friction)
         return 0
-    ekf = fw.EKFParams(stiffness_process_noise_std=0.0) if args.fixed_stiffness else fw.EKFParams()
+    if args.curriculum:
+        curriculum_check(veh, args.curriculum, args.friction)
+        return 0
+    ekf = FILTERS[args.filter]
     res = {f: run_set(veh, f, seeds, ekf, args.friction) for f in FACTORS}
     rmse = {f: {k: float(np.mean(v)) for k, v in res[f]["rmse"].items()} for f in FACTORS}
-    kind = "fixed-stiffness" if args.fixed_stiffness else "adaptive-stiffness"
     worst = {f: max(rmse[f].values()) for f in FACTORS}
     _print_table(
-        f"{kind} EKF beta RMSE [deg], {args.vehicle}, plant cornering stiffness x factor, "
+        f"{args.filter} EKF beta RMSE [deg], {args.vehicle}, plant cornering stiffness x factor, "
         f"friction {args.friction!r}, {args.seeds} noise seeds",
         {f: {k: f"{v:.3f}" for k, v in rmse[f].items()} for f in FACTORS},
         {f: f"{worst[f]:.3f}" for f in FACTORS},
@@ -229,8 +304,10 @@ def main(argv: list[str] | None = None) -> int:
         print()
         _print_table(
             "theta at the end of the maneuver (mean [min, max] over the seeds)",
-            {f: {k: f"{np.mean(v):.3f} [{min(v):.3f}, {max(v):.3f}]" for k, v in res[f]["theta"].items()}
-             for f in FACTORS},
+            {
+                f: {k: f"{np.mean(v):.3f} [{min(v):.3f}, {max(v):.3f}]" for k, v in res[f]["theta"].items()}
+                for f in FACTORS
+            },
             None,
         )
     return 0 if all(math.isfinite(w) for w in worst.values()) else 1

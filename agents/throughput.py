@@ -64,10 +64,11 @@ def physics_rate(n: int, repeats: int, min_time: float) -> float:
     mu = np.full(n, 0.8)
     out = np.zeros((n, L.NO))
     ekf = EKFParams()
-    q = np.square(np.array(ekf.process_noise_std))
+    q = np.ascontiguousarray(np.diag(ekf.Q))  # beta, r, v_x, stiffness scale theta
     rr = np.square(np.array(ekf.measurement_noise_std))
-    xh = np.zeros((n, 3))
+    xh = np.zeros((n, 4))
     xh[:, 2] = 20.0
+    xh[:, 3] = 1.0
     P = np.repeat(ekf.P0[None], n, 0)
     u = np.zeros((n, 4))
     z = np.zeros((n, 2))

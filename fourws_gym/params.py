@@ -338,11 +338,11 @@ class EKFParams:
     :param stiffness_initial_std: initial standard deviation of theta [-]
     """
 
-    process_noise_std: tuple[float, float, float] = (2.0e-3, 5.0e-3, 2.0e-2)
+    process_noise_std: tuple[float, float, float] = (2.0e-4, 5.0e-3, 2.0e-2)
     measurement_noise_std: tuple[float, float] = (0.1, 0.005)
     initial_std: tuple[float, float, float] = (1.0e-2, 1.0e-2, 0.1)
-    stiffness_process_noise_std: float = 2.0e-3
-    stiffness_initial_std: float = 0.1
+    stiffness_process_noise_std: float = 1.0e-3
+    stiffness_initial_std: float = 0.15
 
     def __post_init__(self) -> None:
         for name, values, n in (

@@ -1,6 +1,8 @@
-"""Extended Kalman Filter (seed 000 §2): accuracy on a noisy sine maneuver, equality with
-filterpy's ExtendedKalmanFilter on the same model, model/Jacobian consistency, covariance
-health over many steps, bad input."""
+"""Extended Kalman Filter (seed 000 §2) with the adaptive cornering-stiffness scale theta:
+accuracy on a noisy sine maneuver, equality with filterpy's ExtendedKalmanFilter on the same
+model (4 states; and, with zero stiffness noise, with the fixed-stiffness 3-state filter),
+model/Jacobian consistency incl. d/dtheta, theta's gate at the limit, covariance health over
+many steps, bad input, and the beta error with the plant's stiffness +-20 % off."""
 
 from __future__ import annotations
 
@@ -14,7 +16,14 @@ from fourws_gym import maneuvers as M
 from fourws_gym.params import EKFParams, SensorParams, VehicleParams, load_vehicle
 from fourws_gym.physics import layout as L
 from fourws_gym.physics import vehicle as V
-from fourws_gym.physics.ekf import ekf_jacobians, ekf_step
+from fourws_gym.physics.ekf import (
+    GATE_HIGH,
+    GATE_LOW,
+    THETA_MAX,
+    THETA_MIN,
+    ekf_jacobians,
+    ekf_step,
+)
 
 DT = 0.01
 
@@ -65,8 +74,8 @@ def run_package_ekf(
     run: dict[str, np.ndarray], veh: VehicleParams, mu: float, ekf: EKFParams
 ) -> tuple[np.ndarray, np.ndarray]:
     """Filter as the env kernel does: predict with the previous step's inputs, update with
-    the inputs that produced the measurement."""
-    xh = np.array([[0.0, 0.0, float(run["v0"])]])
+    the inputs that produced the measurement (start at theta = 1)."""
+    xh = np.array([[0.0, 0.0, float(run["v0"]), 1.0]])
     P = ekf.P0[None]
     u_prev = np.array([[0.0, 0.0, 0.0, 0.0]])
     xs, Ps = [], []
@@ -98,7 +107,7 @@ def test_ekf_sideslip_rmse_on_sine(
     the plant's own parameters and true mu. Measured: 0.040, 0.067, 0.052 deg."""
     run = sine_run(sedan, sw_deg, freq, kmh, mu, seconds=8.0, seed=7)
     xs, _ = run_package_ekf(run, sedan, mu, EKFParams())
-    err = xs - run["truth"]
+    err = xs[:, :3] - run["truth"]
     beta_rmse_deg = math.degrees(float(np.sqrt(np.mean(err[:, 0] ** 2))))
     assert beta_rmse_deg < 0.3
     # the estimate is informative: much better than guessing beta = 0
@@ -106,6 +115,8 @@ def test_ekf_sideslip_rmse_on_sine(
     assert float(np.sqrt(np.mean(err[:, 1] ** 2))) < 0.005  # r [rad/s], below the gyro noise
     # v_x is only weakly observable: it drifts ~0.1-0.4 m/s over the 8 s (see the report)
     assert float(np.sqrt(np.mean(err[:, 2] ** 2))) < 0.5  # v_x [m/s]
+    # theta (the plant is the nominal vehicle) stays near 1
+    assert np.all(np.abs(xs[:, 3] - 1.0) < 0.15)
 
 
 # --------------------------------------------------------------------------------------
@@ -115,50 +126,91 @@ def test_ekf_sideslip_rmse_on_sine(
 class ModelEKF(ExtendedKalmanFilter):
     """filterpy's EKF with the package's model as prediction: x <- x + dt f(x, u)."""
 
-    fx = np.zeros(3)
+    fx = np.zeros(4)
 
     def predict_x(self, u: object = 0) -> None:
         self.x = self.x + DT * self.fx
 
 
-def test_ekf_equals_filterpy(sedan: VehicleParams) -> None:
-    """Same estimates and covariances as filterpy (Joseph-form update) to 1e-9 over 400 steps
-    of a noisy, partly saturating sine maneuver (F_discrete = I + dt F, x_pred = x + dt f)."""
-    mu = 0.8
-    ekf = EKFParams()
-    run = sine_run(sedan, 100.0, 0.6, 70.0, mu, seconds=4.0, seed=11)
-    xs, Ps = run_package_ekf(run, sedan, mu, ekf)
-
-    kf = ModelEKF(dim_x=3, dim_z=2)
-    kf.x = np.array([0.0, 0.0, float(run["v0"])])
-    kf.P = ekf.P0.copy()
-    kf.Q = ekf.Q.copy()
+def filterpy_run(
+    run: dict[str, np.ndarray], veh: VehicleParams, mu: float, ekf: EKFParams, dim: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """filterpy's EKF (Joseph-form update) on the package's model: ``dim`` = 4 states, or 3
+    (the fixed-stiffness filter: the model's (beta, r, v_x) block at theta = 1). Returns the
+    estimates, covariances and the largest axle utilization seen at each update."""
+    kf = ModelEKF(dim_x=dim, dim_z=2)
+    kf.x = np.array([0.0, 0.0, float(run["v0"]), 1.0])[:dim]
+    kf.P = ekf.P0[:dim, :dim].copy()
+    kf.Q = ekf.Q[:dim, :dim].copy()
     kf.R = ekf.R.copy()
+
+    def model(x: np.ndarray, u: np.ndarray) -> dict[str, np.ndarray]:
+        return ekf_jacobians(np.append(x, 1.0)[None, :4], u[None], mu, veh)
+
     u_prev = np.zeros(4)
-    max_dx = np.zeros(3)
-    max_dp = 0.0
+    xs, Ps, us = [], [], []
     for k in range(len(run["z"])):
         u_now = run["u"][k]
-        model = ekf_jacobians(kf.x[None], u_prev[None], mu, sedan)
-        kf.fx = model["f"][0]
-        kf.F = np.eye(3) + DT * model["F"][0]
+        m = model(kf.x, u_prev)
+        kf.fx = m["f"][0, :dim]
+        kf.F = np.eye(dim) + DT * m["F"][0, :dim, :dim]
         kf.predict()
+        us.append(float(model(kf.x, u_now)["utilization"][0]))
 
         def hjac(x: np.ndarray, u: np.ndarray = u_now) -> np.ndarray:
-            return ekf_jacobians(x[None], u[None], mu, sedan)["H"][0]
+            return model(x, u)["H"][0][:, :dim]
 
         def hx(x: np.ndarray, u: np.ndarray = u_now) -> np.ndarray:
-            return ekf_jacobians(x[None], u[None], mu, sedan)["h"][0]
+            return model(x, u)["h"][0]
 
         kf.update(run["z"][k], hjac, hx)
         u_prev = u_now
-        max_dx = np.maximum(max_dx, np.abs(kf.x - xs[k]))
-        max_dp = max(max_dp, float(np.abs(kf.P - Ps[k]).max() / np.abs(kf.P).max()))
-    assert max_dx[0] < 1e-9 and max_dx[1] < 1e-9  # beta [rad], r [rad/s]
-    assert max_dx[2] < 1e-9 * float(run["v0"])  # v_x [m/s]
-    assert max_dp < 1e-9
-    # the run did exercise the nonlinear tire range
-    assert np.abs(run["truth"][:, 0]).max() > math.radians(2.0)
+        xs.append(kf.x.copy())
+        Ps.append(kf.P.copy())
+    return np.array(xs), np.array(Ps), np.array(us)
+
+
+def test_ekf_equals_filterpy(sedan: VehicleParams) -> None:
+    """Same estimates and covariances as filterpy (Joseph-form update, 4 states) to 1e-9 over
+    400 steps of a noisy sine maneuver into the nonlinear tire range (F_discrete = I + dt F,
+    x_pred = x + dt f). The run stays below the utilization where theta's gain is gated (the
+    plain EKF update is what filterpy computes; the gate has its own test)."""
+    mu = 0.8
+    ekf = EKFParams()
+    run = sine_run(sedan, 80.0, 0.6, 70.0, mu, seconds=4.0, seed=11)
+    xs, Ps = run_package_ekf(run, sedan, mu, ekf)
+    fx, fP, util = filterpy_run(run, sedan, mu, ekf, 4)
+    dx = np.abs(fx - xs).max(axis=0)
+    dp = max(float(np.abs(fP[k] - Ps[k]).max() / np.abs(fP[k]).max()) for k in range(len(fP)))
+    assert dx[0] < 1e-9 and dx[1] < 1e-9  # beta [rad], r [rad/s]
+    assert dx[2] < 1e-9 * float(run["v0"])  # v_x [m/s]
+    assert dx[3] < 1e-9  # theta
+    assert dp < 1e-9
+    # the run did exercise the nonlinear tire range, below theta's gate, and theta moved
+    assert np.abs(run["truth"][:, 0]).max() > math.radians(1.5)
+    assert 0.5 < util.max() < GATE_LOW
+    assert np.ptp(xs[:, 3]) > 1e-3
+
+
+def test_zero_stiffness_noise_is_the_fixed_stiffness_filter(sedan: VehicleParams) -> None:
+    """stiffness_process_noise_std = 0: theta stays exactly 1, its row and column of P
+    exactly 0, and (beta, r, v_x, P) equal filterpy's 3-state EKF on the fixed-stiffness
+    model to 1e-9, over a partly saturating run (where the adaptive filter differs)."""
+    mu = 0.8
+    ekf = EKFParams(stiffness_process_noise_std=0.0)
+    assert ekf.P0[3, 3] == 0.0 and ekf.Q[3, 3] == 0.0
+    run = sine_run(sedan, 120.0, 0.6, 70.0, mu, seconds=4.0, seed=11)
+    xs, Ps = run_package_ekf(run, sedan, mu, ekf)
+    assert np.all(xs[:, 3] == 1.0)
+    assert np.all(Ps[:, 3, :] == 0.0) and np.all(Ps[:, :, 3] == 0.0)
+    fx, fP, util = filterpy_run(run, sedan, mu, ekf, 3)
+    dx = np.abs(fx - xs[:, :3]).max(axis=0)
+    dp = max(float(np.abs(fP[k] - Ps[k, :3, :3]).max() / np.abs(fP[k]).max()) for k in range(len(fP)))
+    assert dx[0] < 1e-9 and dx[1] < 1e-9 and dx[2] < 1e-9 * float(run["v0"])
+    assert dp < 1e-9
+    assert np.mean(util >= 1.0) > 0.1  # an axle saturated (where theta would be gated)
+    adaptive, _ = run_package_ekf(run, sedan, mu, EKFParams())
+    assert np.abs(adaptive[:, 0] - xs[:, 0]).max() > 1e-4
 
 
 # --------------------------------------------------------------------------------------
@@ -167,8 +219,9 @@ def test_ekf_equals_filterpy(sedan: VehicleParams) -> None:
 
 def test_ekf_model_equals_plant(sedan: VehicleParams) -> None:
     """For the single-track brush sedan with the plant's a_x as measured a_x, f equals the
-    plant derivative in (beta, r, v_x) and h[0] the plant's a_y. beta' is seed 000's
-    small-angle form v_y'/v_x = a_y/v_x - r (the term -beta v_x'/v_x is dropped)."""
+    plant derivative in (beta, r, v_x) and h[0] the plant's a_y at theta = 1, and at theta
+    the plant whose both cornering stiffnesses are x theta. beta' is seed 000's small-angle
+    form v_y'/v_x = a_y/v_x - r (the term -beta v_x'/v_x is dropped)."""
     rng = np.random.default_rng(5)
     n = 50
     vx = rng.uniform(8.0, 40.0, n)
@@ -180,27 +233,36 @@ def test_ekf_model_equals_plant(sedan: VehicleParams) -> None:
     act = np.column_stack([np.zeros(n), dr, np.zeros(n)])
     mu = rng.uniform(0.3, 1.2, n)
     vt = vx + rng.uniform(-2.0, 2.0, n)
-    dx, out = V.derivatives(state, {"delta_f": df, "mu": mu, "v_target": vt}, sedan, act)
-    u = np.column_stack([df, dr, np.zeros(n), out[:, L.O_AX]])
-    m = ekf_jacobians(np.column_stack([beta, r, vx]), u, mu, sedan)
-    # where a tire cannot deliver the demanded a_x (or the traction control caps the drive
-    # force at half the driven axle's friction) the plant's loads follow the demand while
-    # the filter's follow the measured a_x: compare only where the demand was delivered
-    share = V.TRACTION_SHARE - 1e-3
-    ok = (np.abs(out[:, L.O_FXF]) < 0.99 * mu * out[:, L.O_FZF]) & (
-        np.abs(out[:, L.O_FXR]) < 0.99 * mu * out[:, L.O_FZR]
-    ) & (out[:, L.O_FXF] < share * mu * out[:, L.O_FZF]) & (out[:, L.O_FXR] < share * mu * out[:, L.O_FZR])
-    assert ok.sum() >= 30
-    beta_dot = dx[:, 1] / vx
-    np.testing.assert_allclose(m["f"][ok, 0], beta_dot[ok], rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(m["f"][ok, 1], dx[ok, 2], rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(m["f"][ok, 2], dx[ok, 0], rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(m["h"][ok, 0], out[ok, L.O_AY], rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(m["h"][:, 1], r, rtol=0, atol=0)
+    for theta in (1.0, 0.8, 1.3):
+        t = sedan.tire
+        plant = sedan.with_changes(tire={
+            "cornering_stiffness_front": theta * t.cornering_stiffness_front,
+            "cornering_stiffness_rear": theta * t.cornering_stiffness_rear,
+        })
+        dx, out = V.derivatives(state, {"delta_f": df, "mu": mu, "v_target": vt}, plant, act)
+        u = np.column_stack([df, dr, np.zeros(n), out[:, L.O_AX]])
+        m = ekf_jacobians(np.column_stack([beta, r, vx, np.full(n, theta)]), u, mu, sedan)
+        # where a tire cannot deliver the demanded a_x (or the traction control caps the
+        # drive force at half the driven axle's friction) the plant's loads follow the demand
+        # while the filter's follow the measured a_x: compare only where it was delivered
+        share = V.TRACTION_SHARE - 1e-3
+        ok = (np.abs(out[:, L.O_FXF]) < 0.99 * mu * out[:, L.O_FZF]) & (
+            np.abs(out[:, L.O_FXR]) < 0.99 * mu * out[:, L.O_FZR]
+        ) & (out[:, L.O_FXF] < share * mu * out[:, L.O_FZF]) & (out[:, L.O_FXR] < share * mu * out[:, L.O_FZR])
+        assert ok.sum() >= 30
+        beta_dot = dx[:, 1] / vx
+        np.testing.assert_allclose(m["f"][ok, 0], beta_dot[ok], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(m["f"][ok, 1], dx[ok, 2], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(m["f"][ok, 2], dx[ok, 0], rtol=1e-9, atol=1e-12)
+        np.testing.assert_array_equal(m["f"][:, 3], 0.0)
+        np.testing.assert_allclose(m["h"][ok, 0], out[ok, L.O_AY], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(m["h"][:, 1], r, rtol=0, atol=0)
 
 
 @pytest.mark.parametrize("tire", ["brush", "linear"])
 def test_ekf_jacobians_match_finite_differences(sedan: VehicleParams, tire: str) -> None:
+    """F = df/dx and H = dh/dx (4 columns: beta, r, v_x, theta) against central differences;
+    theta's row of F is 0."""
     import dataclasses
 
     veh = dataclasses.replace(sedan, tire=dataclasses.replace(sedan.tire, model=tire))
@@ -208,7 +270,12 @@ def test_ekf_jacobians_match_finite_differences(sedan: VehicleParams, tire: str)
     n = 40
     # stay clear of the brush kinks (alpha = 0 and alpha = alpha_sat) by drawing moderate states
     x = np.column_stack(
-        [rng.uniform(-0.04, 0.04, n), rng.uniform(-0.3, 0.3, n), rng.uniform(10.0, 35.0, n)]
+        [
+            rng.uniform(-0.04, 0.04, n),
+            rng.uniform(-0.3, 0.3, n),
+            rng.uniform(10.0, 35.0, n),
+            rng.uniform(0.6, 1.4, n),
+        ]
     )
     u = np.column_stack(
         [
@@ -220,9 +287,11 @@ def test_ekf_jacobians_match_finite_differences(sedan: VehicleParams, tire: str)
     )
     mu = 0.9
     m = ekf_jacobians(x, u, mu, veh)
-    scale = np.array([1e-7, 1e-7, 1e-5])
-    for j in range(3):
-        e = np.zeros(3)
+    sat = m["utilization"] >= 1.0
+    assert sat.sum() <= n // 4  # mostly below the limit, where the theta column is not 0
+    scale = np.array([1e-7, 1e-7, 1e-5, 1e-6])
+    for j in range(4):
+        e = np.zeros(4)
         e[j] = scale[j]
         mp = ekf_jacobians(x + e, u, mu, veh)
         mm = ekf_jacobians(x - e, u, mu, veh)
@@ -230,6 +299,59 @@ def test_ekf_jacobians_match_finite_differences(sedan: VehicleParams, tire: str)
         fd_h = (mp["h"] - mm["h"]) / (2 * scale[j])
         np.testing.assert_allclose(m["F"][:, :, j], fd_f, rtol=1e-5, atol=1e-6)
         np.testing.assert_allclose(m["H"][:, :, j], fd_h, rtol=1e-5, atol=1e-6)
+    np.testing.assert_array_equal(m["F"][:, 3, :], 0.0)
+    assert np.all(np.abs(m["H"][~sat, 0, 3]) > 0.0)
+
+
+def test_theta_jacobian_brush_closed_form(sedan: VehicleParams) -> None:
+    """dA_y/dtheta of the brush model below the limit: with u = |tan alpha| / z_sat per axle,
+    dF/dtheta = -C tan(alpha) (1 - u)^2 (a pure-slip, zero-a_x straight-line case), and 0
+    once the axle is saturated."""
+    v = 20.0
+    p = sedan
+    t = p.tire
+    m_ = p.mass
+    for df in (0.002, 0.01, 0.03, 0.2):
+        x = np.array([[0.0, 0.0, v, 1.1]])
+        u = np.array([[df, 0.0, 0.0, 0.0]])
+        res = ekf_jacobians(x, u, 1.0, p)
+        fzf = p.mass * 9.81 * p.cg_to_rear_axle / p.wheelbase
+        z = math.tan(-df)
+        c = 1.1 * t.cornering_stiffness_front
+        uf = abs(z) * c / (3.0 * fzf)
+        expect = -t.cornering_stiffness_front * z * (1.0 - uf) ** 2 if uf < 1.0 else 0.0
+        assert res["utilization"][0] == pytest.approx(min(uf, 1.0), rel=1e-9)
+        assert res["H"][0, 0, 3] == pytest.approx(expect * math.cos(df) / m_, rel=1e-9, abs=1e-12)
+    assert res["utilization"][0] == 1.0 and res["H"][0, 0, 3] == 0.0  # df = 0.2: saturated
+
+
+def test_theta_is_not_updated_at_the_limit(sedan: VehicleParams) -> None:
+    """With an axle saturated (utilization >= GATE_HIGH) theta's gain is 0: theta is kept
+    exactly, its variance grows by its process noise only, the rest of the update is the
+    ordinary one; below GATE_LOW it is updated."""
+    ekf = EKFParams()
+    P = np.diag([1e-4, 1e-4, 1e-2, 0.02]).copy()
+    P[0, 3] = P[3, 0] = 5e-4  # correlated with beta: theta would move through beta's update
+    x = np.array([[0.0, 0.0, 20.0, 1.0]])
+    mu = 0.5
+    for df, updated in ((0.15, False), (0.01, True)):
+        u = np.array([[df, 0.0, 0.0, 0.0]])
+        # the gate looks at the predicted state (one Euler step at this speed)
+        xp = x + DT * ekf_jacobians(x, u, mu, sedan)["f"]
+        pred = ekf_jacobians(xp, u, mu, sedan)
+        util = pred["utilization"][0]
+        z = np.array([[pred["h"][0, 0] + 1.0, 0.05]])  # a large innovation
+        x1, P1 = ekf_step(x, P, u, u, z, mu, sedan, ekf.Q, ekf.R, DT)
+        if updated:
+            assert util < GATE_LOW
+            assert abs(x1[0, 3] - 1.0) > 1e-4
+            assert P1[0, 3, 3] < P[3, 3]
+        else:
+            assert util >= GATE_HIGH
+            assert x1[0, 3] == 1.0
+            assert P1[0, 3, 3] == pytest.approx(P[3, 3] + ekf.Q[3, 3], rel=1e-12)
+            assert abs(x1[0, 0]) > 1e-4  # beta was updated
+        assert np.all(np.linalg.eigvalsh(P1[0]) > 0)
 
 
 # --------------------------------------------------------------------------------------
@@ -241,9 +363,10 @@ def covariance_soak(
 ) -> tuple[float, float, float]:
     """Run plant + EKF for a batch; assert P symmetric positive definite after every step.
 
-    Random speeds, friction and multi-sine steering (some runs saturate); a vehicle whose
-    plant spins (|beta| > 0.2) or slows is put back on a straight line, which the filter sees
-    as a jump in its measurements. Returns (min eigenvalue, max eigenvalue, max asymmetry).
+    Random speeds, friction, plant cornering stiffness (x 0.7-1.3) and multi-sine steering
+    (some runs saturate); a vehicle whose plant spins (|beta| > 0.2) or slows is put back on
+    a straight line, which the filter sees as a jump in its measurements. Returns (min
+    eigenvalue, max eigenvalue, max asymmetry).
     """
     rng = np.random.default_rng(seed)
     ekf, sens = EKFParams(), SensorParams()
@@ -253,17 +376,21 @@ def covariance_soak(
     amp = np.radians(rng.uniform(10.0, 150.0, (n, 3))) / veh.steering_ratio
     freq = rng.uniform(0.1, 1.5, (n, 3))
     phase = rng.uniform(0, 2 * np.pi, (n, 3))
+    plant = np.repeat(veh.to_array()[None], n, axis=0)
+    scale = rng.uniform(0.7, 1.3, n)
+    plant[:, L.P_CF] *= scale
+    plant[:, L.P_CR] *= scale
     x = np.zeros((n, 6))
     x[:, 0] = v0
     act = np.zeros((n, 3))
-    xh = np.column_stack([np.zeros(n), np.zeros(n), v0])
+    xh = np.column_stack([np.zeros(n), np.zeros(n), v0, np.ones(n)])
     P = np.repeat(ekf.P0[None], n, axis=0)
     u_prev = np.zeros((n, 4))
     lo, hi, asym = np.inf, 0.0, 0.0
     for k in range(n_steps):
         t = k * DT
         df = np.sum(amp * np.sin(2 * np.pi * freq * t + phase), axis=1)
-        x, act, out = V.step(x, np.zeros(3), {"delta_f": df, "v_target": v0, "mu": mu}, veh, act)
+        x, act, out = V.step(x, np.zeros(3), {"delta_f": df, "v_target": v0, "mu": mu}, plant, act)
         z = np.column_stack(
             [
                 out[:, L.O_AY] + sens.lateral_accel_noise_std * rng.standard_normal(n),
@@ -280,6 +407,7 @@ def covariance_soak(
         eig = np.linalg.eigvalsh(P)
         assert np.all(eig > 0.0), (k, eig.min())
         assert np.all(np.isfinite(xh)) and np.all(np.isfinite(P))
+        assert np.all((xh[:, 3] >= THETA_MIN) & (xh[:, 3] <= THETA_MAX))
         lo, hi, asym = min(lo, float(eig.min())), max(hi, float(eig.max())), max(asym, a)
         bad = (np.abs(out[:, L.O_BETA]) > 0.2) | (x[:, L.X_VX] < 0.5 * v0)
         if np.any(bad):
@@ -306,18 +434,19 @@ def test_covariance_stays_spd_long_horizon(sedan: VehicleParams) -> None:
 
 
 def test_state_clamps(sedan: VehicleParams) -> None:
-    """After the update v_x stays at or above min_speed and |beta| at or below 0.6 rad."""
+    """After the update v_x stays at or above min_speed, |beta| at or below 0.6 rad and theta
+    inside [0.5, 1.5]."""
     ekf = EKFParams()
     # hard braking from min_speed over a long step would predict v_x = 2.1 m/s
     u = np.array([[0.0, 0.0, 0.0, -9.0]])
-    x0 = np.array([[0.0, 0.0, sedan.min_speed]])
+    x0 = np.array([[0.0, 0.0, sedan.min_speed, 1.0]])
     x, _ = ekf_step(x0, ekf.P0, u, u, np.zeros((1, 2)), 1.0, sedan, ekf.Q, ekf.R, 0.1)
     assert x[0, 2] == sedan.min_speed
     # an absurd lateral acceleration with a wide beta prior would push beta to ~ +-2.8 rad
     for z, sign in ((-500.0, 1.0), (500.0, -1.0)):
         x, P = ekf_step(
-            np.array([[0.0, 0.0, 10.0]]),
-            np.diag([1.0, 1e-4, 1e-2]),
+            np.array([[0.0, 0.0, 10.0, 1.0]]),
+            np.diag([1.0, 1e-4, 1e-2, 1e-2]),
             np.zeros((1, 4)),
             np.zeros((1, 4)),
             np.array([[z, 0.0]]),
@@ -329,6 +458,18 @@ def test_state_clamps(sedan: VehicleParams) -> None:
         )
         assert x[0, 0] == sign * 0.6
         assert np.all(np.linalg.eigvalsh(P) > 0)
+    # cornering in the linear range with a wide theta prior: a much larger or smaller a_y
+    # than the model's would push theta past its range
+    u = np.array([[0.01, 0.0, 0.0, 0.0]])
+    xc = np.array([[0.0, 0.0, 20.0, 1.0]])
+    ay = ekf_jacobians(xc, u, 1.0, sedan)["h"][0, 0]
+    for factor, bound in ((4.0, THETA_MAX), (-2.0, THETA_MIN)):
+        x, P = ekf_step(
+            xc, np.diag([1e-8, 1e-8, 1e-4, 1.0]), u, u, np.array([[factor * ay, 0.0]]), 1.0,
+            sedan, ekf.Q, ekf.R, 0.01,
+        )
+        assert x[0, 3] == bound
+        assert np.all(np.linalg.eigvalsh(P) > 0)
 
 
 # --------------------------------------------------------------------------------------
@@ -338,7 +479,7 @@ def test_state_clamps(sedan: VehicleParams) -> None:
 def _good(sedan: VehicleParams) -> dict[str, object]:
     ekf = EKFParams()
     return {
-        "x": np.array([[0.0, 0.0, 20.0]]),
+        "x": np.array([[0.0, 0.0, 20.0, 1.0]]),
         "P": ekf.P0[None],
         "u_prev": np.zeros((1, 4)),
         "u_now": np.zeros((1, 4)),
@@ -369,23 +510,45 @@ def test_ekf_rejects_bad_params_and_settings(sedan: VehicleParams) -> None:
     with pytest.raises(ValueError, match=r"params.*(NaN|inf)"):
         ekf_step(**(args | {"params": p}))  # type: ignore[arg-type]
     with pytest.raises(ValueError, match=r"\bQ\b"):
-        ekf_step(**(args | {"Q": np.zeros((3, 3))}))  # type: ignore[arg-type]
+        ekf_step(**(args | {"Q": np.zeros((4, 4))}))  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"\bQ\b"):
+        ekf_step(**(args | {"Q": np.diag([1e-4, 1e-4, 1e-4, -1e-6])}))  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"\bQ\b"):
+        ekf_step(**(args | {"Q": np.eye(3)}))  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"\bx\b.*\(N, 4\)"):
+        ekf_step(**(args | {"x": np.array([[0.0, 0.0, 20.0]])}))  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"\bP\b.*\(N, 4, 4\)"):
+        ekf_step(**(args | {"P": np.eye(3)}))  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"theta.*> 0"):
+        ekf_step(**(args | {"x": np.array([[0.0, 0.0, 20.0, 0.0]])}))  # type: ignore[arg-type]
     with pytest.raises(ValueError, match=r"\bdt\b"):
         ekf_step(**(args | {"dt": math.nan}))  # type: ignore[arg-type]
     with pytest.raises(ValueError, match=r"\bx\b.*(NaN|inf)"):
-        ekf_jacobians(np.array([[math.nan, 0.0, 20.0]]), np.zeros((1, 4)), 1.0, sedan)
+        ekf_jacobians(np.array([[math.nan, 0.0, 20.0, 1.0]]), np.zeros((1, 4)), 1.0, sedan)
     with pytest.raises(ValueError, match=r"\bu\b.*(NaN|inf)"):
-        ekf_jacobians(np.array([[0.0, 0.0, 20.0]]), np.array([[0, 0, math.inf, 0]]), 1.0, sedan)
+        ekf_jacobians(np.array([[0.0, 0.0, 20.0, 1.0]]), np.array([[0, 0, math.inf, 0]]), 1.0, sedan)
+    # a zero theta noise (the fixed-stiffness filter) is valid
+    x, _ = ekf_step(**(args | {"Q": np.diag([1e-4, 1e-4, 1e-4, 0.0])}))  # type: ignore[arg-type]
+    assert np.all(np.isfinite(x))
 
 
 def test_ekf_params_matrices() -> None:
     ekf = EKFParams()
-    np.testing.assert_array_equal(ekf.Q, np.diag(np.square(ekf.process_noise_std)))
+    s_theta = ekf.stiffness_initial_std
+    np.testing.assert_array_equal(
+        ekf.Q, np.diag(np.square([*ekf.process_noise_std, ekf.stiffness_process_noise_std]))
+    )
     np.testing.assert_array_equal(ekf.R, np.diag(np.square(ekf.measurement_noise_std)))
-    np.testing.assert_array_equal(ekf.P0, np.diag(np.square(ekf.initial_std)))
+    np.testing.assert_array_equal(ekf.P0, np.diag(np.square([*ekf.initial_std, s_theta])))
+    assert ekf.adaptive_stiffness
+    fixed = EKFParams(stiffness_process_noise_std=0.0)
+    assert not fixed.adaptive_stiffness and fixed.P0[3, 3] == 0.0 and fixed.Q[3, 3] == 0.0
     # the default R matches the default sensors
     s = SensorParams()
     assert ekf.measurement_noise_std == (s.lateral_accel_noise_std, s.yaw_rate_noise_std)
+    for field, bad in (("stiffness_process_noise_std", -1e-3), ("stiffness_initial_std", math.nan)):
+        with pytest.raises(ValueError, match=field):
+            EKFParams(**{field: bad})  # type: ignore[arg-type]
 
 
 def test_ekf_works_for_the_4wdev_preset() -> None:
@@ -395,3 +558,41 @@ def test_ekf_works_for_the_4wdev_preset() -> None:
     xs, Ps = run_package_ekf(run, veh, 0.5, EKFParams())
     assert np.all(np.isfinite(xs))
     assert np.all(np.linalg.eigvalsh(Ps) > 0)
+
+
+# --------------------------------------------------------------------------------------
+# the plant's cornering stiffness +-20 % off (agents/ekf_mismatch.py)
+
+SATURATING = ("fmvss126", "seed000_wet")
+
+
+@pytest.mark.parametrize("friction", ["true", "estimate"])
+def test_beta_error_with_the_plant_stiffness_off(sedan: VehicleParams, friction: str) -> None:
+    """The sedan through the EKF's test set (agents.ekf_mismatch) with both axles' cornering
+    stiffness x 0.8, 1.0, 1.2 and the nominal EKF: beta RMSE <= 0.5 deg on every maneuver,
+    and, given the true friction, <= 0.1 deg with the nominal plant on the sines, the step
+    and the lane change. With
+    the friction estimator's value (0.3 s lag, +-5 % bias drawn per episode) the two
+    saturating maneuvers (FMVSS 126 at 5 A, the wet seed 000 step) are dominated by the
+    friction error and vary from 0.1 to 4 deg with the bias drawn: there the mean over the
+    seeds must not be worse than the fixed-stiffness filter of the previous defaults
+    (process noise (2e-3, 5e-3, 2e-2)). Measured (4 seeds): true friction worst 0.24 deg
+    (FMVSS, x1.0), non-saturating worst 0.12 deg; estimate: non-saturating worst 0.22 deg
+    (lane change), FMVSS 0.4-0.6 (before 1.0-1.8), wet 1.0-1.1 (before 1.6-2.4)."""
+    from agents.ekf_mismatch import FACTORS, PREVIOUS, beta_rmse
+
+    seeds = range(4)
+    before = PREVIOUS
+    for f in FACTORS:
+        got = beta_rmse(sedan, f, seeds, EKFParams(), friction)
+        ref = beta_rmse(sedan, f, seeds, before, friction) if friction == "estimate" else {}
+        assert len(got) == 10
+        for name, rmse in got.items():
+            saturating = any(s in name for s in SATURATING)
+            if friction == "estimate" and saturating:
+                assert rmse <= ref[name], (f, name, rmse, ref[name])
+            else:
+                assert rmse <= 0.5, (f, name, rmse)
+            nominal_bound = friction == "true" and f == 1.0 and not saturating
+            if nominal_bound and "seed000" not in name and "low_mu" not in name:
+                assert rmse <= 0.1, (name, rmse)

@@ -455,19 +455,19 @@ def test_ecu_friction_comes_from_the_friction_estimator(mode: str) -> None:
 def _replay_ekf(infos: list[dict[str, Any]], mu: float, p: np.ndarray, ekf: EKFParams,
                 dt: float) -> np.ndarray:
     """The EKF run again from the info stream (inputs and measurements the env reports)."""
-    xh = np.array([0.0, 0.0, infos[0]["vx"]])
+    xh = np.array([0.0, 0.0, infos[0]["vx"], 1.0])  # beta, r, v_x, stiffness scale theta
     P = ekf.P0.copy()
-    q = np.square(ekf.process_noise_std)
+    q = np.ascontiguousarray(np.diag(ekf.Q))
     rr = np.square(ekf.measurement_noise_std)
-    A, Pp, Tm = np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((3, 3))
+    A, Pp, Tm = np.zeros((4, 4)), np.zeros((4, 4)), np.zeros((4, 4))
     uprev = np.array([0.0, 0.0, 0.0, infos[0]["ax_measured"]])
-    out = [xh.copy()]
+    out = [xh[:3].copy()]
     for info in infos[1:]:
         unow = np.array([info["delta_f"], info["delta_r"], 0.0, info["ax_measured"]])
         ekf_step_row(xh, P, uprev, unow, info["ay_measured"], info["yaw_rate_measured"], mu, p,
                      q, rr, dt, A, Pp, Tm)
         uprev = unow
-        out.append(xh.copy())
+        out.append(xh[:3].copy())
     return np.array(out)
 
 

@@ -17,11 +17,16 @@ the nominal tire model is linear), loads and kappa from the measured a_x::
 
 theta is observable in cornering below the limit: alpha_f - alpha_r = l r / v_x - delta_f +
 delta_r is kinematic, and a_y and the yaw dynamics give the axle forces. At the limit the
-forces no longer depend on C (brush: dF/dtheta = 0 when saturated, small near it), so theta
-receives no information there: it only random-walks and is clamped to [0.5, 1.5]
-(:data:`THETA_MIN`, :data:`THETA_MAX`). With zero theta process noise and zero initial theta
-variance the theta row and column of P stay exactly 0 and the filter is the fixed-stiffness
-3-state filter (theta = 1).
+forces no longer depend on C (brush: dF/dtheta = -C tan(alpha) (1 - u)^2 with the
+utilization u = |tan alpha| / z_sat, 0 when saturated), and with an axle saturated beta and
+theta are not separately observable: theta's Kalman gain is faded out between the
+utilizations :data:`GATE_LOW` and :data:`GATE_HIGH` of the more utilized axle (a consider,
+or Schmidt, update of theta; the Joseph form keeps P the covariance of that gain), so theta
+only random-walks there instead of absorbing the friction error. theta is kept in
+[0.5, 1.5] (:data:`THETA_MIN`, :data:`THETA_MAX`). With zero theta process noise and zero
+initial theta variance (``EKFParams(stiffness_process_noise_std=0)``) the theta row and
+column of P stay exactly 0, theta stays 1, and the filter is the fixed-stiffness 3-state
+filter (bit for bit).
 
 Discretised with forward Euler at the filter step dt: x_{k|k-1} = x + dt f(x, u_{k-1}),
 A_k = I + dt df/dx (analytic Jacobian, incl. d/dtheta: brush F = -C' z (1 - q|z| + q^2 z^2/3),
@@ -51,6 +56,8 @@ from fourws_gym.physics.common import (
 from fourws_gym.physics.tires import brush_fy_dfy_scalar, friction_reduction_scalar
 
 __all__ = [
+    "GATE_HIGH",
+    "GATE_LOW",
     "NXH",
     "THETA_MAX",
     "THETA_MIN",
@@ -58,28 +65,38 @@ __all__ = [
     "ekf_jacobians",
     "ekf_step",
     "ekf_step_row",
+    "stiffness_gate",
 ]
 
 NXH = 4  # filter states: beta, r, v_x, theta
 BETA_CLAMP = 0.6
 THETA_MIN = 0.5  # range of the cornering-stiffness scale theta [-]
 THETA_MAX = 1.5
+# theta's gain is faded out between these utilizations u = |tan alpha| / z_sat of the more
+# utilized axle: at the limit the forces no longer depend on C (brush: dF/dtheta =
+# -C z (1 - u)^2, 0 from u = 1 on), and with an axle saturated beta and theta are not
+# separately observable, so theta would otherwise wander along with any friction error
+GATE_LOW = 0.9
+GATE_HIGH = 1.0
+
+
 @jit(inline="always")
 def _axle(
     alpha: float, fz: float, fx: float, mu: float, c: float, theta: float, linear: bool
-) -> tuple[float, float, float]:
-    """(F_y, dF_y/dalpha, dF_y/dtheta) of an axle of stiffness theta c."""
+) -> tuple[float, float, float, float]:
+    """(F_y, dF_y/dalpha, dF_y/dtheta, utilization |tan alpha| / z_sat) of an axle of
+    stiffness theta c (utilization 0 for the linear tire, 1 when saturated or unloaded)."""
     if linear:
-        return -theta * c * alpha, -theta * c, -c * alpha
+        return -theta * c * alpha, -theta * c, -c * alpha, 0.0
     fmax = KAPPA_MIN_RATIO * mu * fz
     fxc = min(max(fx, -fmax), fmax)
     kappa = friction_reduction_scalar(fxc, fz, mu)
     fy, dfda = brush_fy_dfy_scalar(alpha, fz, mu, theta * c, kappa)
     if dfda == 0.0:  # saturated (or unloaded): the force does not depend on C
-        return fy, 0.0, 0.0
+        return fy, 0.0, 0.0, 1.0
     # F = g(theta c tan(alpha)): dF/dtheta = (dF/dz) z / theta, dF/dalpha = (dF/dz)(1 + z^2)
     z = math.tan(alpha)
-    return fy, dfda, dfda * z / ((1.0 + z * z) * theta)
+    return fy, dfda, dfda * z / ((1.0 + z * z) * theta), abs(z) * theta * c / (3.0 * mu * fz * kappa)
 
 
 @jit
@@ -89,10 +106,11 @@ def ekf_model_row(
 ) -> tuple[
     float, float, float,
     float, float, float, float, float, float, float, float, float, float, float, float,
-    float, float, float, float, float,
+    float, float, float, float, float, float,
 ]:
     """Model of one vehicle: (f_beta, f_r, f_vx, J[0:3, 0:4] (row-major; theta's row of f
-    and J is 0), a_y, dAy/dbeta, dAy/dr, dAy/dvx, dAy/dtheta)."""
+    and J is 0), a_y, dAy/dbeta, dAy/dr, dAy/dvx, dAy/dtheta, the larger axle utilization
+    |tan alpha| / z_sat (brush; 0 for the linear tire))."""
     m = p[L.P_M]
     iz = p[L.P_IZ]
     a = p[L.P_A]
@@ -103,8 +121,8 @@ def ekf_model_row(
     fxf, fxr = longitudinal_split(p, m * axm)
     af = beta + a * r / v - df
     ar = beta - b * r / v - dr
-    fyf, dff, tff = _axle(af, fzf, fxf, mu, p[L.P_CF], theta, linear)
-    fyr, dfr, tfr = _axle(ar, fzr, fxr, mu, p[L.P_CR], theta, linear)
+    fyf, dff, tff, uf = _axle(af, fzf, fxf, mu, p[L.P_CF], theta, linear)
+    fyr, dfr, tfr, ur = _axle(ar, fzr, fxr, mu, p[L.P_CR], theta, linear)
     cf = math.cos(df)
     cr = math.cos(dr)
     fy = fyf * cf + fyr * cr
@@ -135,8 +153,19 @@ def ekf_model_row(
     j22 = r * beta
     return (
         f0, f1, f2, j00, j01, j02, j03, j10, j11, j12, j13, j20, j21, j22, 0.0,
-        ay, dfy_db / m, dfy_dr / m, dfy_dv / m, dfy_dt / m,
+        ay, dfy_db / m, dfy_dr / m, dfy_dv / m, dfy_dt / m, max(uf, ur),
     )
+
+
+@jit(inline="always")
+def stiffness_gate(u: float) -> float:
+    """Weight of theta's Kalman gain at axle utilization ``u``: 1 up to :data:`GATE_LOW`,
+    0 from :data:`GATE_HIGH`, linear between."""
+    if u <= GATE_LOW:
+        return 1.0
+    if u >= GATE_HIGH:
+        return 0.0
+    return (GATE_HIGH - u) / (GATE_HIGH - GATE_LOW)
 
 
 @jit(inline="always")
@@ -241,8 +270,12 @@ def ekf_step_row(
     k11 = ph10 * i01 + ph11 * i11
     k20 = ph20 * i00 + ph21 * i10
     k21 = ph20 * i01 + ph21 * i11
-    k30 = ph30 * i00 + ph31 * i10
-    k31 = ph30 * i01 + ph31 * i11
+    # theta learns only below the limit: its gain fades out between the utilizations
+    # GATE_LOW and GATE_HIGH of the more utilized axle (a consider / Schmidt update: the
+    # Joseph form below gives the covariance of this suboptimal gain exactly)
+    w = stiffness_gate(hres[20])
+    k30 = (ph30 * i00 + ph31 * i10) * w
+    k31 = (ph30 * i01 + ph31 * i11) * w
     y0 = z0 - h0
     y1 = z1 - xr
     xh[0] = xb + k00 * y0 + k01 * y1
@@ -298,7 +331,7 @@ def _model_batch(x, u, mu, p, out):
         res = ekf_model_row(
             x[i, 0], x[i, 1], x[i, 2], x[i, 3], u[i, 0], u[i, 1], u[i, 2], u[i, 3], mu[i], p[i]
         )
-        for j in range(20):
+        for j in range(21):
             out[i, j] = res[j]
 
 
@@ -341,7 +374,8 @@ def ekf_jacobians(
     :param mu: friction coefficient the filter assumes, scalar or (N,)
     :param params: nominal ``VehicleParams`` or packed rows
     :return: ``f`` (N, 4), ``F`` (N, 4, 4) = df/dx, ``h`` (N, 2), ``H`` (N, 2, 4) (theta's
-        row of f and F is 0)
+        row of f and F is 0), ``utilization`` (N,): the larger axle utilization |tan alpha| /
+        z_sat that gates theta's gain (:func:`stiffness_gate`)
     """
     x_ = _rows("x", x, NXH)
     _check_theta(x_)
@@ -349,7 +383,7 @@ def ekf_jacobians(
     u_ = _rows("u", u, 4, n)
     mu_ = _rows("mu", mu, 1, n)
     p = _param_rows(params, n)
-    out = np.empty((n, 20))
+    out = np.empty((n, 21))
     _model_batch(x_, u_, mu_, p, out)
     f = np.zeros((n, NXH))
     f[:, 0:3] = out[:, 0:3]
@@ -358,7 +392,10 @@ def ekf_jacobians(
     H = np.zeros((n, 2, NXH))
     H[:, 0, :] = out[:, 16:20]
     H[:, 1, 1] = 1.0
-    return {"f": f, "F": F, "h": np.stack([out[:, 15], x_[:, 1]], axis=1), "H": H}
+    return {
+        "f": f, "F": F, "h": np.stack([out[:, 15], x_[:, 1]], axis=1), "H": H,
+        "utilization": out[:, 20].copy(),
+    }
 
 
 def ekf_step(

@@ -255,8 +255,14 @@ class FourWSVehicle(Vehicle):
 
     @property
     def estimate(self) -> np.ndarray:
-        """EKF estimate (beta [rad], r [rad/s], v_x [m/s])."""
-        return self.xh.copy()
+        """EKF estimate (beta [rad], r [rad/s], v_x [m/s]); the filter's cornering-stiffness
+        scale is :attr:`stiffness_scale_estimate`."""
+        return self.xh[:3].copy()
+
+    @property
+    def stiffness_scale_estimate(self) -> float:
+        """The EKF's estimate of the plant's cornering stiffness over the nominal one [-]."""
+        return float(self.xh[3])
 
     @property
     def mu_observed(self) -> float:
