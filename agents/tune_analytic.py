@@ -9,9 +9,14 @@ that spins out earns nothing for the steps it did not drive (the per-step mean o
 driven steps would reward an early spin), summed over the configurations the benchmark uses:
 the sedan and the 4WDEV with front overlay + rear steer, and the 4WDEV with the yaw moment
 too. Coordinate search: each gain in turn over a grid around the current best, ``--rounds``
-passes. A spin-out costs ``SPIN_PENALTY`` more per spun episode (the baseline is the
-safety yardstick: a spin is what it must not do; the reward's own termination penalty,
-10 once in a 600-step episode, barely moves a per-step mean). The record (every candidate's objective,
+passes. The baseline is the safety yardstick, so the objective also weighs its two goals
+directly: a spin-out costs ``SPIN_PENALTY`` more per spun episode (the reward's own
+termination penalty, 10 once in a 600-step episode, barely moves a per-step mean) and each
+point of the share of steps outside S_c costs ``OUTSIDE_PENALTY`` / 100. (With the reward and
+a spin penalty of 10 alone the search traded safety for yaw tracking: 0.9 % spins and 7.8 %
+outside on the sedan's held-out training episodes, and spins on the benchmark's friction
+drops.) Candidates differ by ~0.01 while one spun episode in 256 moves the objective by
+0.12, so use ``--episodes`` >= 1024. The record (every candidate's objective,
 time outside S_c, spin-out rate and yaw RMSE) is written as JSON; AnalyticGains' defaults are
 set from its ``best`` entry (tests/test_controllers.py checks they agree).
 """
@@ -48,7 +53,8 @@ GRIDS: dict[str, tuple[float, ...]] = {
     "k_yaw_rear": (0.0, 0.05, 0.1, 0.2, 0.4),
 }
 SEED0 = 10_000
-SPIN_PENALTY = 10.0
+SPIN_PENALTY = 30.0
+OUTSIDE_PENALTY = 1.0
 
 
 def evaluate(gains: AnalyticGains, envs: dict[tuple[str, str], FourWSVectorEnv]) -> dict[str, Any]:
@@ -70,7 +76,10 @@ def evaluate(gains: AnalyticGains, envs: dict[tuple[str, str], FourWSVectorEnv])
             "spin_rate": float(roll.terminated.mean()),
             "yaw_rmse": float(np.sqrt((err**2 * mask).sum() / mask.sum())),
         }
-        total += mean_reward - SPIN_PENALTY * float(roll.terminated.mean())
+        total += (
+            mean_reward - SPIN_PENALTY * float(roll.terminated.mean())
+            - OUTSIDE_PENALTY * detail[f"{veh}/{act}"]["time_outside"]
+        )
     return {"objective": total, "detail": detail}
 
 
@@ -104,7 +113,8 @@ def main(argv: list[str] | None = None) -> None:
     record = {
         "command": "python -m agents.tune_analytic " + " ".join(argv or []),
         "objective": "sum over configurations of (the reward per step of the full episode - "
-        f"{SPIN_PENALTY} x the spin-out rate) on random training episodes",
+        f"{SPIN_PENALTY} x the spin-out rate - {OUTSIDE_PENALTY} x the share of steps outside S_c) "
+        "on random training episodes",
         "configurations": [f"{v}/{a}" for v, a in CONFIGS],
         "episodes_per_configuration": args.episodes,
         "seeds": f"{SEED0}..{SEED0 + args.episodes - 1}",

@@ -220,14 +220,14 @@ class AnalyticGains:
 
     k_yaw: float = 1.0
     k_yaw_rear: float = 0.1
-    k_yaw_rear_4ws: float = 0.5
-    k_beta_rate: float = 0.5
-    k_beta: float = 1.0
-    front_margin: float = 0.8
-    rear_margin: float = 1.2
-    rear_release: float = 0.0
-    yaw_margin: float = 0.95
-    ay_slack: float = 0.2
+    k_yaw_rear_4ws: float = 0.75
+    k_beta_rate: float = 0.0
+    k_beta: float = 0.0
+    front_margin: float = 0.5
+    rear_margin: float = 1.0
+    rear_release: float = 0.5
+    yaw_margin: float = 0.7
+    ay_slack: float = 0.3
     ff_nonlinear: float = 1.0
     yaw_moment_bandwidth: float = 8.0
     front_gate: float = 0.0
