@@ -1,7 +1,7 @@
 """The benchmark report: trained agents and analytic baselines side by side (the main job).
 
     python -m agents.benchmark                               # shipped agents + baselines
-    python -m agents.benchmark --agent runs/X/best           # add any SB3 model (or an RLlib export)
+    python -m agents.benchmark --agent runs/X/best           # add any trained agent (SB3, ES, RLlib export)
     python -m agents.benchmark --vehicle my_car.yaml --scenario my_maneuver.csv   # your car, maneuver
     python -m agents.benchmark --out reports/benchmark       # regenerate the committed report
     python -m agents.benchmark --quick                       # one seed, no figures/track/demo
@@ -172,7 +172,7 @@ def discover_agents(extra: Sequence[str], include_shipped: bool) -> dict[str, Pa
     agents: dict[str, Path] = {}
     if include_shipped and PRETRAINED.exists():
         for d in sorted(PRETRAINED.iterdir()):
-            if d.is_dir() and ((d / "model.zip").exists() or any(d.glob("*.pt"))):
+            if d.is_dir() and ((d / "model.zip").exists() or (d / "policy.npz").exists() or any(d.glob("*.pt"))):
                 agents[d.name] = d
     for p in extra:
         path = Path(p)
@@ -311,7 +311,9 @@ def run_all(
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--agent", action="append", default=[], help="SB3 model dir/zip or RLlib export (.pt); repeatable")
+    ap.add_argument(
+        "--agent", action="append", default=[], help="trained agent (SB3 dir/zip, ES dir, RLlib .pt); repeatable"
+    )
     ap.add_argument("--no-shipped", action="store_true", help="skip agents/pretrained/")
     ap.add_argument(
         "--out",

@@ -38,7 +38,6 @@ reward, time outside and spin rate of the centre and the population, validation)
 
 from __future__ import annotations
 
-import csv
 import json
 import os
 import shutil
@@ -327,7 +326,7 @@ def train_es(cfg: Any, run: Path, resume: bool = False, progress_bar: bool = Tru
     from torch.utils.tensorboard import SummaryWriter
     from tqdm.auto import tqdm
 
-    from agents.train import make_env, plot_learning_curve, validate_policy
+    from agents.train import append_eval_row, make_env, plot_learning_curve, validate_policy
 
     s = settings(cfg.algo_kwargs)
     root = run / "checkpoints"
@@ -367,13 +366,7 @@ def train_es(cfg: Any, run: Path, resume: bool = False, progress_bar: bool = Tru
         res = validate_policy(pol, cfg, symmetric=False)
         for k, val in res.items():
             writer.add_scalar(f"validation/{k}", val, num_timesteps)
-        path = run / "eval.csv"
-        new = not path.exists()
-        with path.open("a", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=["timesteps", *res])
-            if new:
-                w.writeheader()
-            w.writerow({"timesteps": num_timesteps, **res})
+        append_eval_row(run, num_timesteps, res)
         sc = score(res)
         if best["score"] is None or sc > best["score"]:
             best["score"] = sc

@@ -351,13 +351,7 @@ def make_callbacks(cfg: TrainConfig, run: Path, env: Any, resumed: dict[str, Any
             res = validate(self.model, env, cfg)
             for k, v in res.items():
                 self.logger.record(f"validation/{k}", v)
-            path = run / "eval.csv"
-            new = not path.exists()
-            with path.open("a", newline="") as fh:
-                w = csv.DictWriter(fh, fieldnames=["timesteps", *res])
-                if new:
-                    w.writeheader()
-                w.writerow({"timesteps": self.num_timesteps, **res})
+            append_eval_row(run, self.num_timesteps, res)
             if state["best"] is None or res["mean_reward"] > state["best"]:
                 state["best"] = res["mean_reward"]
                 save_model_dir(self.model, env, run / "best")
@@ -392,6 +386,17 @@ def validate_policy(policy: Any, cfg: TrainConfig, symmetric: bool = False) -> d
     roll = rollout(policy, venv, seed=keys)
     venv.close()
     return validation_metrics(roll)
+
+
+def append_eval_row(run: Path, timesteps: int, res: dict[str, float]) -> None:
+    """One validation's row in ``run/eval.csv`` (the header with the first row)."""
+    path = run / "eval.csv"
+    new = not path.exists()
+    with path.open("a", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=["timesteps", *res])
+        if new:
+            w.writeheader()
+        w.writerow({"timesteps": timesteps, **res})
 
 
 def validation_metrics(roll: Any) -> dict[str, float]:
@@ -581,9 +586,43 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     os.environ.setdefault("OMP_NUM_THREADS", str(cfg.torch_threads))
     t0 = time.time()
+    started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
     final = train(cfg, run, ckpt, progress_bar=not args.no_progress_bar)
+    record_session(run, argv if argv is not None else sys.argv[1:], started, time.time() - t0)
     print(f"done in {time.time() - t0:.0f} s: {final}", flush=True)
     return 0
+
+
+def versions() -> dict[str, str]:
+    """Versions of Python and the packages a run depends on."""
+    import platform
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {"python": platform.python_version()}
+    for pkg in ("fourws-gym", "numpy", "numba", "gymnasium", "torch", "stable-baselines3"):
+        try:
+            out[pkg] = version(pkg)
+        except PackageNotFoundError:
+            out[pkg] = "not installed"
+    return out
+
+
+def record_session(run: Path, argv: list[str], started: str, wall_clock_s: float) -> None:
+    """Append this process's command, start time, wall-clock, versions and machine to
+    ``run/meta.json`` (one entry per session: the first run and each resume)."""
+    import platform
+
+    path = run / "meta.json"
+    meta = json.loads(path.read_text()) if path.exists() else {"sessions": []}
+    meta["sessions"].append({
+        "command": " ".join(["python -m agents.train", *argv]),
+        "started": started,
+        "wall_clock_s": round(wall_clock_s, 1),
+        "versions": versions(),
+        "machine": {"platform": platform.platform(), "cpus": os.cpu_count()},
+    })
+    meta["wall_clock_s"] = round(sum(s["wall_clock_s"] for s in meta["sessions"]), 1)
+    path.write_text(json.dumps(meta, indent=1))
 
 
 if __name__ == "__main__":

@@ -75,7 +75,7 @@ if "FourWS-v0" not in registry:
 if "FourWSTrack-v0" not in registry:
     register(
         id="FourWSTrack-v0",
-        entry_point="fourws_gym.envs.track_env:FourWSTrackEnv",
+        entry_point="fourws_gym.envs.track:FourWSTrackEnv",
     )
 
 __all__ = [
@@ -128,11 +128,11 @@ __all__ = [
 def __getattr__(name: str) -> Any:
     # FourWSTrack-v0 and its baseline import highway-env and pygame: only when asked for
     if name == "FourWSTrackEnv":
-        from fourws_gym.envs.track_env import FourWSTrackEnv
+        from fourws_gym.envs.track import FourWSTrackEnv
 
         return FourWSTrackEnv
     if name == "TrackConfig":
-        from fourws_gym.envs.track_env import TrackConfig
+        from fourws_gym.envs.track import TrackConfig
 
         return TrackConfig
     if name == "TrackFollower":

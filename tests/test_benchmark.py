@@ -261,11 +261,22 @@ def test_analytic_baseline_goals_over_ten_seeds(vehicle: str) -> None:
         assert evaluate_fmvss126_series(ctrl, vehicle, actuators="front_rear_yaw")["pass"]
 
 
-@pytest.mark.parametrize("agent", sorted(d.name for d in PRETRAINED.iterdir() if (d / "model.zip").exists()))
+SHIPPED = sorted(d.name for d in PRETRAINED.iterdir() if (d / "model.zip").exists() or (d / "policy.npz").exists())
+
+
+def test_an_agent_is_shipped() -> None:
+    assert SHIPPED
+
+
+@pytest.mark.parametrize("agent", SHIPPED)
 def test_shipped_agent_loads_with_pinned_versions_and_runs(agent: str) -> None:
     d = PRETRAINED / agent
-    for rel in ("model.zip", "config.yaml", "learning_curve.png", "README.md"):
+    assert (d / "model.zip").exists() or (d / "policy.npz").exists()
+    for rel in ("config.yaml", "learning_curve.png", "README.md", "eval.csv"):
         assert (d / rel).exists(), rel
+    readme = (d / "README.md").read_text()
+    for what in ("Command", "Seed", "Wall-clock", "Versions", "numpy"):
+        assert what in readme, what
     policy = load_policy(d)
     venv = FourWSVectorEnv(4, scenario="random")
     roll = rollout(policy, venv, seed=0)

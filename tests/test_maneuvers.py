@@ -258,3 +258,53 @@ def test_maneuver_validation() -> None:
         M.Maneuver(M.constant_steer(0.0), M.SpeedProfile(20.0), M.FrictionProfile(1.0), 0.0)
     with pytest.raises(ValueError, match="steering"):
         M.Maneuver("step", M.SpeedProfile(20.0), M.FrictionProfile(1.0), 1.0)  # type: ignore[arg-type]
+
+
+# --------------------------------------------------------------------------------------
+# The standards' maneuvers as the standards run them (scenarios.py)
+
+
+def test_fmvss126_series_as_the_standard_runs_it() -> None:
+    """S7.9: amplitudes 1.5 A, 2 A, ... (steps of 0.5 A) up to max(6.5 A, 270 deg) capped at
+    300 deg, each left first and right first; 80 km/h; throttle released at the beginning of
+    steer (coast from BOS = t0)."""
+    from fourws_gym import load_vehicle
+    from fourws_gym.scenarios import FMVSS126_T0, fmvss126_series, slowly_increasing_steer
+
+    veh = load_vehicle("sedan")
+    a = slowly_increasing_steer(veh).a_deg
+    runs = fmvss126_series(veh)
+    amps = sorted({round(amp, 9) for amp, _, _ in runs})
+    assert amps[0] == pytest.approx(1.5 * a)
+    steps = np.diff(amps[:-1])
+    np.testing.assert_allclose(steps, 0.5 * a, rtol=1e-9)
+    assert amps[-1] == pytest.approx(min(max(6.5 * a, 270.0), 300.0))
+    assert amps[-2] < amps[-1] <= amps[-2] + 0.5 * a + 1e-9
+    assert len(runs) == 2 * len(amps)
+    for amp, _, man in runs[:2]:
+        s, tab = man.to_arrays()
+        first = [math.degrees(M.steering_wheel_at(s, tab, t)) for t in (FMVSS126_T0 + 0.2,)]
+        assert abs(first[0]) > 0.5 * amp
+        assert man.speed.speed == pytest.approx(80.0 / 3.6)
+        assert man.speed.coast_from == pytest.approx(FMVSS126_T0)
+    signs = {np.sign(M.steering_wheel_at(*m.to_arrays(), FMVSS126_T0 + 0.2)) for _, _, m in runs[:2]}
+    assert signs == {1.0, -1.0}
+
+
+def test_fishhook_amplitude_reversal_and_coasting() -> None:
+    """NHTSA fishhook: 6.5 A at 720 deg/s, a dwell, reversal to -6.5 A, hold, coasting."""
+    from fourws_gym import load_vehicle
+    from fourws_gym.scenarios import make_scenario, slowly_increasing_steer
+
+    veh = load_vehicle("sedan")
+    amp = 6.5 * slowly_increasing_steer(veh).a_deg
+    man = make_scenario("fishhook_80", veh)
+    s, tab = man.to_arrays()
+    t = np.arange(0.0, man.duration, 0.01)
+    sw = np.degrees([M.steering_wheel_at(s, tab, float(x)) for x in t])  # [deg]
+    assert sw.max() == pytest.approx(amp, rel=1e-6)
+    assert sw.min() == pytest.approx(-amp, rel=1e-6)
+    assert t[np.argmax(sw)] < t[np.argmin(sw)]  # first one way, then the reversal
+    rate = np.abs(np.diff(sw)).max() / 0.01
+    assert rate == pytest.approx(720.0, rel=0.02)
+    assert man.speed.speed == pytest.approx(80.0 / 3.6) and man.speed.coast_from == pytest.approx(0.5)

@@ -1,5 +1,6 @@
 # The shipped agent's recipe: evolution strategies (OpenAI-ES, antithetic pairs, common random
-# numbers) for a mirror-symmetric 16-unit tanh residual on AnalyticFourWS (agents/es.py).
+# numbers) for a mirror-symmetric 16-unit tanh residual on AnalyticFourWS (agents/es.py);
+# fitness = reward per step - 2 x the share of steps outside S_c.
 # Task as ppo.yaml: FourWS-v0 (sedan, front overlay + rear steer, random curriculum with plant
 # randomization). Why ES and what else was tried: agents/results/recipes.md.
 env_id: FourWS-v0
@@ -24,4 +25,4 @@ algo_kwargs:
   episodes: 32
   sigma: 0.05
   lr: 0.02
-  cost_weight: 0.0
+  cost_weight: 2.0

@@ -11,7 +11,7 @@ __all__ = ["FourWSEnv", "FourWSTrackEnv", "FourWSVectorEnv"]
 def __getattr__(name: str) -> Any:
     # FourWSTrackEnv imports highway-env and pygame: only when asked for
     if name == "FourWSTrackEnv":
-        from fourws_gym.envs.track_env import FourWSTrackEnv
+        from fourws_gym.envs.track import FourWSTrackEnv
 
         return FourWSTrackEnv
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

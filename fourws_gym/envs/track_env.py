@@ -1,31 +1,5 @@
-"""Compatibility shim: FourWSTrack-v0 lives in :mod:`fourws_gym.envs.track`."""
+"""Compatibility shim: FourWSTrack-v0 lives in :mod:`fourws_gym.envs.track` (the old import
+path ``fourws_gym.envs.track_env`` keeps working)."""
 
-from fourws_gym.envs.track import (
-    INFO_NAMES,
-    REWARD_NAMES,
-    SCENARIOS,
-    ActionConfig,
-    FourWSTrackEnv,
-    FourWSVehicle,
-    ObservationConfig,
-    ReferenceRoute,
-    TrackConfig,
-    TrackViewer,
-    lane_change_road,
-    racetrack_road,
-)
-
-__all__ = [
-    "INFO_NAMES",
-    "REWARD_NAMES",
-    "SCENARIOS",
-    "ActionConfig",
-    "FourWSTrackEnv",
-    "FourWSVehicle",
-    "ObservationConfig",
-    "ReferenceRoute",
-    "TrackConfig",
-    "TrackViewer",
-    "lane_change_road",
-    "racetrack_road",
-]
+from fourws_gym.envs.track import *  # noqa: F403
+from fourws_gym.envs.track import __all__ as __all__
