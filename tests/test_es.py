@@ -167,3 +167,19 @@ def test_trained_es_agent_loads_and_evaluates(tmp_path: Path) -> None:
 
     res = evaluate(agent, vehicle="4wdev", scenarios=["iso7401_step"], seeds=[0], make_env=agent.make_env)
     assert np.isfinite(res["iso7401_step"].metrics["max_abs_beta_deg"])
+
+
+def test_heldout_comparison_is_paired(tmp_path: Path) -> None:
+    """agents.heldout drives the agent and AnalyticFourWS on the same episodes: an agent with
+    a zero residual (the initial ES policy) scores exactly the baseline's figures."""
+    from agents.heldout import compare
+    from agents.train import write_config
+
+    cfg = load_config(write(tmp_path, TINY_ES))
+    d = tmp_path / "agent"
+    d.mkdir()
+    write_config(cfg, d)
+    MLPResidual(init_theta(np.random.default_rng(1), 16, 4, 2), 4, np.zeros(16), np.ones(16), 2).save(d)
+    r = compare(d, "sedan", episodes=6)
+    assert r["reward_difference"] == 0.0
+    assert r["agent"] == r["AnalyticFourWS"]

@@ -40,7 +40,10 @@ def write(tmp: Path, cfg: dict, name: str = "cfg.yaml") -> Path:  # type: ignore
     return p
 
 
-@pytest.mark.parametrize("name", ["ppo.yaml", "ppo_residual.yaml", "sac.yaml"])
+SB3_AND_ES_CONFIGS = sorted(p.name for p in (ROOT / "configs" / "train").glob("*.yaml") if "rllib" not in p.name)
+
+
+@pytest.mark.parametrize("name", SB3_AND_ES_CONFIGS)
 def test_shipped_configs_validate(name: str) -> None:
     cfg = load_config(ROOT / "configs" / "train" / name)
     assert cfg.total_timesteps > 0

@@ -1,0 +1,29 @@
+# A second shipped recipe: evolution strategies (OpenAI-ES, antithetic pairs, common random
+# numbers) for a mirror-symmetric 16-unit tanh residual on AnalyticFourWS (agents/es.py);
+# fitness = reward per step - 0.5 x the share of steps outside S_c: the tracking-weighted variant
+# (more yaw tracking and reward, more time outside S_c than es_residual.yaml; agents/results/recipes.md).
+# Task as ppo.yaml: FourWS-v0 (sedan, front overlay + rear steer, random curriculum with plant
+# randomization). Why ES and what else was tried: agents/results/recipes.md.
+env_id: FourWS-v0
+algo: es
+seed: 0
+residual_scale: 0.5
+n_envs: 1                      # unused by es: the batch is (2 pairs + 1) x episodes sub-envs
+total_timesteps: 300000000
+eval_interval: 10000000
+eval_seeds: [0, 1]
+eval_episodes: 32
+symmetric: false               # the residual is mirror-symmetric by construction
+resume_interval_s: 60
+env_kwargs:
+  vehicle: sedan
+  actuators: front_rear
+  scenario: random
+  randomize_vehicle: true
+algo_kwargs:
+  hidden: 16
+  pairs: 32
+  episodes: 32
+  sigma: 0.05
+  lr: 0.02
+  cost_weight: 0.5
