@@ -6,8 +6,10 @@
 Copies the policy (``final/`` or ``best/``: ``policy.npz``, or ``model.zip`` with
 ``normalization.json``), the resolved ``config.yaml``, ``eval.csv``, ``learning_curve.png``
 and ``meta.json`` (command, wall-clock, versions, machine of every session), and writes a
-``README.md`` with the command, seed, steps, wall-clock, versions, the validation table and,
-with ``--also``, the same recipe's other seeds (mean and spread of their final validation).
+``README.md`` with the command, seed, steps, wall-clock, versions, the validation table, the
+paired comparison with AnalyticFourWS on held-out training episodes (:mod:`agents.heldout`)
+and, with ``--also``, the same recipe's other seeds (mean and spread of their final
+validation).
 """
 
 from __future__ import annotations
@@ -46,7 +48,7 @@ def _meta(run: Path) -> dict[str, Any]:
     return json.loads(path.read_text())
 
 
-def ship(run: Path, name: str, which: str = "final", also: list[Path] | None = None) -> Path:
+def ship(run: Path, name: str, which: str = "final", also: list[Path] | None = None, heldout: int = 256) -> Path:
     """Copy ``run`` into agents/pretrained/``name``; returns the directory."""
     src = run / which
     if not src.is_dir():
@@ -104,8 +106,11 @@ def ship(run: Path, name: str, which: str = "final", also: list[Path] | None = N
             "",
             "## Other seeds of the same recipe",
             "",
-            "| run | seed | env steps | wall-clock [s] | final validation: reward / outside / spins / yaw RMSE |",
-            "|---|---:|---:|---:|---|",
+            "Final validation (the 64 episodes above) of each seed:",
+            "",
+            "| run | seed | env steps | wall-clock [s] | reward per step | time outside S_c | spin-outs "
+            "| yaw RMSE [rad/s] |",
+            "|---|---:|---:|---:|---:|---:|---:|---:|",
         ]
         finals = [rows[-1]]
         lines.append(
@@ -124,6 +129,26 @@ def ship(run: Path, name: str, which: str = "final", also: list[Path] | None = N
         for k in KEYS:
             vals = [f[k] for f in finals]
             lines.append(f"* {k}: {statistics.mean(vals):.4f} +- {statistics.pstdev(vals):.4f}")
+    if heldout:
+        from agents.heldout import cell, compare
+
+        lines += [
+            "",
+            f"## Held-out training episodes (`python -m agents.heldout agents/pretrained/{name}`)",
+            "",
+            f"{heldout} random-curriculum episodes with plant randomization (seeds 30000+), the same for the agent "
+            "and AnalyticFourWS; reward / time outside S_c / spin-outs / yaw RMSE:",
+            "",
+            "| vehicle | agent | AnalyticFourWS | reward difference (paired) |",
+            "|---|---|---|---|",
+        ]
+        for veh in ("sedan", "4wdev"):
+            r = compare(dst, veh, heldout)
+            lines.append(
+                f"| {veh}{'' if veh == cfg['env_kwargs'].get('vehicle', 'sedan') else ' (never trained on)'} | "
+                f"{cell(r['agent'])} | {cell(r['AnalyticFourWS'])} | "
+                f"{r['reward_difference']:+.4f} +- {r['reward_difference_se']:.4f} |"
+            )
     lines += ["", "![learning curve](learning_curve.png)", ""]
     (dst / "README.md").write_text("\n".join(lines))
     return dst
@@ -135,9 +160,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--name", required=True)
     ap.add_argument("--which", choices=("final", "best"), default="final")
     ap.add_argument("--also", type=Path, action="append", default=[], help="other seeds' runs to report")
+    ap.add_argument("--heldout", type=int, default=256, help="held-out episodes per vehicle in the README (0: none)")
     args = ap.parse_args(argv)
     try:
-        print(ship(args.run, args.name, args.which, args.also))
+        print(ship(args.run, args.name, args.which, args.also, args.heldout))
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -585,10 +585,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     os.environ.setdefault("OMP_NUM_THREADS", str(cfg.torch_threads))
-    t0 = time.time()
-    started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    session = SessionRecord(run, argv if argv is not None else sys.argv[1:])
     final = train(cfg, run, ckpt, progress_bar=not args.no_progress_bar)
-    record_session(run, argv if argv is not None else sys.argv[1:], started, time.time() - t0)
+    session.close()
+    t0 = session.t0
     print(f"done in {time.time() - t0:.0f} s: {final}", flush=True)
     return 0
 
@@ -607,23 +607,65 @@ def versions() -> dict[str, str]:
     return out
 
 
-def record_session(run: Path, argv: list[str], started: str, wall_clock_s: float) -> None:
-    """Append this process's command, start time, wall-clock, versions and machine to
-    ``run/meta.json`` (one entry per session: the first run and each resume)."""
-    import platform
+class SessionRecord:
+    """This process's entry in ``run/meta.json`` (one entry per session: the first run and each
+    resume): command, start time, wall-clock, versions, machine and whether it ended.
 
-    path = run / "meta.json"
-    meta = json.loads(path.read_text()) if path.exists() else {"sessions": []}
-    meta["sessions"].append({
-        "command": " ".join(["python -m agents.train", *argv]),
-        "started": started,
-        "wall_clock_s": round(wall_clock_s, 1),
-        "versions": versions(),
-        "machine": {"platform": platform.platform(), "cpus": os.cpu_count()},
-    })
-    meta["wall_clock_s"] = round(sum(s["wall_clock_s"] for s in meta["sessions"]), 1)
-    path.write_text(json.dumps(meta, indent=1))
+    The entry is written when the session starts and its wall-clock is brought up to date every
+    ``heartbeat_s`` seconds by a daemon thread (atomic replace), so a session killed with
+    SIGKILL keeps its record, with ``"ended": false`` and its wall-clock to within
+    ``heartbeat_s``.
 
+    :param run: the run directory
+    :param argv: the command-line arguments of this session
+    :param heartbeat_s: seconds between updates of the wall-clock [s]
+    """
+
+    def __init__(self, run: Path, argv: list[str], heartbeat_s: float = 30.0) -> None:
+        import platform
+        import threading
+
+        self.run, self.t0 = run, time.time()
+        self.path = run / "meta.json"
+        meta = json.loads(self.path.read_text()) if self.path.exists() else {"sessions": []}
+        self.index = len(meta["sessions"])
+        meta["sessions"].append({
+            "command": " ".join(["python -m agents.train", *argv]),
+            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            "wall_clock_s": 0.0,
+            "ended": False,
+            "versions": versions(),
+            "machine": {"platform": platform.platform(), "cpus": os.cpu_count()},
+        })
+        self._lock = threading.Lock()
+        self._write(meta)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._beat, args=(heartbeat_s,), daemon=True)
+        self._thread.start()
+
+    def _write(self, meta: dict[str, Any]) -> None:
+        meta["wall_clock_s"] = round(sum(s["wall_clock_s"] for s in meta["sessions"]), 1)
+        tmp = self.path.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(meta, indent=1))
+        os.replace(tmp, self.path)
+
+    def _update(self, ended: bool) -> None:
+        with self._lock:
+            meta = json.loads(self.path.read_text())
+            entry = meta["sessions"][self.index]
+            entry["wall_clock_s"] = round(time.time() - self.t0, 1)
+            entry["ended"] = ended
+            self._write(meta)
+
+    def _beat(self, heartbeat_s: float) -> None:
+        while not self._stop.wait(heartbeat_s):
+            self._update(ended=False)
+
+    def close(self) -> None:
+        """Stop the heartbeat and record the session as ended."""
+        self._stop.set()
+        self._thread.join()
+        self._update(ended=True)
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -3,6 +3,7 @@ exact resume after SIGKILL, loading through agents.policies)."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -149,6 +150,13 @@ def test_es_run_killed_and_resumed_ends_bit_for_bit(tmp_path: Path) -> None:
     for k in ("theta", "mu", "sd"):
         np.testing.assert_array_equal(a[k], b[k], err_msg=k)
     assert (run / "eval.csv").read_text() == (ref_run / "eval.csv").read_text()
+    # the killed session keeps its record in meta.json (written at its start), the resume adds one
+    meta = json.loads((run / "meta.json").read_text())
+    assert [s["ended"] for s in meta["sessions"]] == [False, True]
+    assert "--config" in meta["sessions"][0]["command"] and "--resume" in meta["sessions"][1]["command"]
+    assert meta["sessions"][1]["wall_clock_s"] > 0
+    assert meta["wall_clock_s"] == pytest.approx(sum(s["wall_clock_s"] for s in meta["sessions"]), abs=0.11)
+    assert json.loads((ref_run / "meta.json").read_text())["sessions"][0]["ended"] is True
 
 
 def test_trained_es_agent_loads_and_evaluates(tmp_path: Path) -> None:

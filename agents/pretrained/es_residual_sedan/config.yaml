@@ -1,0 +1,52 @@
+env_id: FourWS-v0
+algo: es
+total_timesteps: 300000000
+n_envs: 1
+seed: 0
+torch_threads: 1
+vec_normalize: true
+checkpoint_interval: 50000
+resume_interval_s: 60.0
+eval_interval: 10000000
+eval_seeds:
+- 0
+- 1
+eval_episodes: 32
+symmetric: false
+residual_scale: 0.5
+residual_gains:
+  k_yaw: 1.0
+  k_yaw_rear: 0.1
+  k_yaw_rear_4ws: 0.75
+  k_beta_rate: 0.0
+  k_beta: 0.0
+  front_margin: 0.5
+  rear_margin: 1.0
+  rear_release: 0.5
+  yaw_margin: 0.7
+  ay_slack: 0.3
+  ff_nonlinear: 1.0
+  yaw_moment_bandwidth: 8.0
+  front_gate: 0.0
+  threshold: 0.05
+policy: MlpPolicy
+env_kwargs:
+  vehicle: sedan
+  actuators: front_rear
+  scenario: random
+  randomize_vehicle: true
+reward: null
+wrappers: []
+info_keys:
+- cost
+- yaw_rate
+- yaw_rate_ref
+- yaw_rate_max
+- beta
+algo_kwargs:
+  hidden: 16
+  pairs: 32
+  episodes: 32
+  sigma: 0.05
+  lr: 0.02
+  cost_weight: 2.0
