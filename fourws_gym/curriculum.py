@@ -90,12 +90,11 @@ class Curriculum:
     randomize_stiffness: float = 0.2
 
     def __post_init__(self) -> None:
-        lo, hi = self.speed_kmh
-        check_range("speed_kmh[0]", lo, 20.0, 200.0)
-        check_range("speed_kmh[1]", hi, lo, 200.0)
-        lo, hi = self.mu
-        check_range("mu[0]", lo, 0.1, 1.5)
-        check_range("mu[1]", hi, lo, 1.5)
+        for name, (lo, hi), low, high in (("speed_kmh", self.speed_kmh, 20.0, 200.0), ("mu", self.mu, 0.1, 1.5)):
+            check_range(f"{name}[0]", lo, low, high)
+            check_range(f"{name}[1]", hi, low, high)
+            if hi < lo:
+                raise ValueError(f"{name}=({lo!r}, {hi!r}) must be (low, high) with low <= high")
         check_range("mu_jump_probability", self.mu_jump_probability, 0.0, 1.0)
         check_range("mu_drop_share", self.mu_drop_share, 0.0, 1.0)
         check_range("accel_probability", self.accel_probability, 0.0, 1.0)

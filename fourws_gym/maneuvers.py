@@ -241,7 +241,7 @@ def multisine(
 
 
 def _resample(t: np.ndarray, y: np.ndarray, dt: float, name: str) -> tuple[float, ...]:
-    check_range(f"{name}: dt", dt, 1.0e-4, 1.0)
+    check_range(f"{name}.dt", dt, 1.0e-4, 1.0)
     try:
         t = np.asarray(t, dtype=float)
         y = np.asarray(y, dtype=float)

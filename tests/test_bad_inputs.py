@@ -58,7 +58,7 @@ CASES: list[tuple[str, Callable[[], Any], str]] = [
     (
         "curriculum={'speed_kmh': [200, 30]}",
         lambda: fw.FourWSEnv(curriculum={"speed_kmh": [200, 30]}),
-        r"speed_kmh\[1\]=30.0 is out of range",
+        r"speed_kmh=\(200.0, 30.0\) must be \(low, high\) with low <= high",
     ),
     (
         "sensors={'yaw_rate_noise_std': '0.1'}",
@@ -96,7 +96,11 @@ CASES: list[tuple[str, Callable[[], Any], str]] = [
         r"sub-env seeds seed \+ i must stay below 2\*\*62",
     ),
     ("vector reset(seed=[0, 'a'])", lambda: _vector_reset([0, "a"]), r"seed\[1\]='a' must be an integer"),
-    ("table_steer(dt=0)", lambda: M.table_steer([0.0, 1.0], [0.0, 10.0], dt=0.0), r"steering: dt=0.0 is out of range"),
+    (
+        "table_steer(dt=0)",
+        lambda: M.table_steer([0.0, 1.0], [0.0, 10.0], dt=0.0),
+        r"steering.dt=0.0 is out of range; allowed: 0.0001 <= steering.dt <= 1.0",
+    ),
     ("table_steer(t not increasing)", lambda: M.table_steer([0.0, 0.0], [0.0, 10.0]), r"t must be strictly increasing"),
     ("with_changes(mass=-1)", lambda: SEDAN.with_changes(mass=-1.0), r"mass=-1.0 is out of range"),
     ("with_changes(mas=1)", lambda: SEDAN.with_changes(mas=1.0), r"unknown field\(s\) \['mas'\]"),

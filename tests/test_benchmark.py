@@ -47,7 +47,7 @@ def test_tiny_benchmark_writes_report_results_and_figures(tmp_path: Path) -> Non
     jsonschema.validate(results, json.loads((out / "results.schema.json").read_text()))
     names = {c["name"] for c in results["controllers"]}
     assert {"PassiveFWS", "AnalyticFourWS", "AnalyticFourWS-v1"} <= names
-    shipped = sorted(d.name for d in PRETRAINED.iterdir() if (d / "model.zip").exists())
+    shipped = sorted(d.name for d in PRETRAINED.iterdir() if (d / "model.zip").exists() or (d / "policy.npz").exists())
     assert shipped and set(shipped) <= names  # the shipped agents load and run
     rows = {(r["controller"], r["scenario"]): r for r in results["results"]}
     assert rows[("AnalyticFourWS", "fmvss126_swd")]["fmvss126"] is not None
