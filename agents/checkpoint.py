@@ -186,7 +186,7 @@ def save_checkpoint(
         prefix = target.name.rsplit("_", 1)[0] + "_"
         mine = sorted(
             (d for d in target.parent.iterdir() if d.is_dir() and d.name.startswith(prefix) and _complete(d)),
-            key=_timesteps,
+            key=lambda d: _timesteps(d) or 0,
         )
         for d in mine[:-keep]:
             shutil.rmtree(d, ignore_errors=True)
@@ -201,18 +201,26 @@ def _complete(d: Path) -> bool:
         return False
 
 
-def _timesteps(d: Path) -> int:
-    return int(json.loads((d / STATE).read_text())["num_timesteps"])
+def _timesteps(d: Path) -> int | None:
+    """The checkpoint's step count; None if it is incomplete or was pruned meanwhile."""
+    try:
+        state = json.loads((d / STATE).read_text())
+        return int(state["num_timesteps"]) if isinstance(state, dict) and "files" in state else None
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
 
 
 def latest_checkpoint(run: Path) -> Path | None:
     """The complete checkpoint with the most timesteps in ``run/checkpoints`` (temporary and
-    partial directories of a kill during a save are ignored)."""
+    partial directories of a kill during a save are ignored, and so is a checkpoint that a
+    running training prunes while this looks: safe to call on a live run)."""
     root = Path(run) / "checkpoints"
-    if not root.exists():
+    try:
+        dirs = [d for d in root.iterdir() if d.is_dir() and not d.name.startswith(".")]
+    except OSError:
         return None
-    cands = [d for d in root.iterdir() if d.is_dir() and not d.name.startswith(".") and _complete(d)]
-    return max(cands, key=_timesteps) if cands else None
+    steps = [(n, d) for d in dirs if (n := _timesteps(d)) is not None]
+    return max(steps, key=lambda x: x[0])[1] if steps else None
 
 
 def _verify(ckpt: Path) -> dict[str, Any]:

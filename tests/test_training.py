@@ -143,6 +143,14 @@ def _final_params(run: Path) -> dict[str, np.ndarray]:
     return {k: v.numpy() for k, v in sd.items()}
 
 
+def _steps_of(ck: Path) -> int | None:
+    """A live run's checkpoint step count (None if the run pruned it meanwhile)."""
+    try:
+        return int(json.loads((ck / "state.json").read_text())["num_timesteps"])
+    except (OSError, ValueError):
+        return None
+
+
 def _kill_and_resume(path: Path, runs: Path, env: dict, kill: str, at: int) -> tuple[Path, int]:  # type: ignore[type-arg]
     """Start a run, SIGKILL it (``kill="timer"``: once a checkpoint past ``at`` steps exists;
     ``"save"``: inside the ``at``-th checkpoint save, by fault injection), resume it until
@@ -166,7 +174,7 @@ def _kill_and_resume(path: Path, runs: Path, env: dict, kill: str, at: int) -> t
         while time.time() < deadline and proc.poll() is None:
             if any(runs.iterdir()):
                 ck = latest_checkpoint(_run_dir(runs))
-                if ck is not None and json.loads((ck / "state.json").read_text())["num_timesteps"] >= at:
+                if ck is not None and (_steps_of(ck) or 0) >= at:
                     time.sleep(0.3)  # land anywhere in the next rollout
                     os.kill(proc.pid, signal.SIGKILL)
                     kills += 1

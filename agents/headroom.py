@@ -1,0 +1,219 @@
+"""Headroom: how far below AnalyticFourWS can the time outside S_c go on a maneuver, with the
+same actuators, for a controller that knew everything in advance?
+
+    python -m agents.headroom                                   # sedan and 4wdev, the goal cases
+    python -m agents.headroom --vehicle sedan --scenario fmvss126_swd --generations 60
+
+For one maneuver, vehicle and noise seed this searches an **open-loop** action sequence (the
+front overlay and the rear steer, through the env's actuator model) that minimizes the
+benchmark's time outside S_c, starting from the actions AnalyticFourWS applied on that run:
+applied action = clip(baseline's recorded action + delta(t), -1, 1), delta piecewise linear
+between knots every ``--knot-s`` seconds, found by the cross-entropy method (every candidate
+drives the same seed, so the search sees no noise). On the friction-change maneuvers the
+correction starts at the change (before it, the actions are the baseline's: no controller
+sees a friction change coming); from then on it knows the maneuver, the new friction and the
+plant, which no causal controller does. The figure it finds is what that foresight reaches,
+an *upper* bound on the least time outside with foresight (a better search could find less);
+it is not a bound on what a causal controller reaches, only a measure of the room there is.
+
+Two searches per case:
+
+* ``outside only``: minimize time outside (a spun-out run counts the rest as outside);
+* ``with tracking``: the same under the benchmark's yaw-tracking goal criterion, yaw RMSE
+  <= ``--yaw-ratio`` x AnalyticFourWS's (a penalty on the excess).
+
+The table compares both with AnalyticFourWS and with the benchmark's goal limit for the agents
+(``--limit-factor`` x AnalyticFourWS: 0.5 on the sedan, 0.75 on the 4WDEV). Writes
+``--out`` (default ``runs/headroom/headroom.json`` and ``headroom.md``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+DEFAULT_CASES = ("fmvss126_swd", "mu_jump", "friction_drop")
+LIMIT_FACTOR = {"sedan": 0.5, "4wdev": 0.75}
+
+
+class _Recorder:
+    """Wraps a policy and records the actions it returns, step by step."""
+
+    def __init__(self, policy: Any) -> None:
+        self.policy, self.actions = policy, []  # type: ignore[var-annotated]
+
+    def predict(self, obs: np.ndarray, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        a, state = self.policy.predict(obs, state=state, episode_start=episode_start, deterministic=deterministic)
+        self.actions.append(np.asarray(a, dtype=np.float64).copy())
+        return a, state
+
+
+class _OpenLoop:
+    """Applies ``actions[k]`` (one row per sub-env) at the k-th step, whatever it observes."""
+
+    def __init__(self, actions: np.ndarray) -> None:
+        self.actions, self.k = actions, 0  # (steps, n_envs, n_act)
+
+    def predict(self, obs: np.ndarray, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        k = min(self.k, len(self.actions) - 1)
+        self.k += 1
+        return self.actions[k].astype(np.float32), state
+
+
+def _metrics(policy: Any, vehicle: str, scenario: str, seed: int, n: int) -> list[Any]:
+    from fourws_gym.envs.vector_env import FourWSVectorEnv
+    from fourws_gym.evaluation import episode_metrics, rollout
+    from fourws_gym.params import load_vehicle
+    from fourws_gym.scenarios import make_scenario
+
+    man = make_scenario(scenario, load_vehicle(vehicle))
+    env = FourWSVectorEnv(n, vehicle=vehicle, scenario=scenario, actuators="front_rear")
+    roll = rollout(policy, env, seed=[seed] * n)
+    env.close()
+    steps = int(round(man.duration / roll.dt))
+    return [episode_metrics(roll.episode(i), bool(roll.terminated[i]), roll.dt, steps) for i in range(n)]
+
+
+def search(vehicle: str, scenario: str, seed: int = 0, population: int = 128, elite: int = 16,
+           generations: int = 40, knot_s: float = 0.1, yaw_ratio: float | None = None,
+           rng_seed: int = 0, after_friction_change: bool = True) -> dict[str, Any]:
+    """Cross-entropy search of an open-loop correction to AnalyticFourWS's recorded actions.
+
+    :param vehicle: preset name
+    :param scenario: named scenario (:data:`fourws_gym.scenarios.SCENARIOS`)
+    :param seed: the sensor-noise seed every candidate drives
+    :param population: candidates per generation
+    :param elite: candidates kept to refit the sampling distribution
+    :param generations: generations of the search
+    :param knot_s: spacing of the correction's knots [s]
+    :param yaw_ratio: if given, yaw RMSE above ``yaw_ratio`` x the baseline's is penalized
+    :param rng_seed: seed of the search
+    :param after_friction_change: on a maneuver with a friction change, the correction is zero
+        before it (no controller can see a friction change coming); otherwise from the start
+    :return: baseline and best metrics and the search's history
+    """
+    from fourws_gym.controllers import AnalyticFourWS
+    from fourws_gym.params import load_vehicle
+    from fourws_gym.scenarios import make_scenario
+
+    man = make_scenario(scenario, load_vehicle(vehicle))
+    t_free = man.friction.t_jump if after_friction_change and man.friction.t_jump < man.duration else 0.0
+
+    rec = _Recorder(AnalyticFourWS(vehicle, "front_rear"))
+    base = _metrics(rec, vehicle, scenario, seed, 1)[0]
+    base_actions = np.stack(rec.actions)[:, 0, :]  # (steps, n_act)
+    steps, n_act = base_actions.shape
+    dt = 0.01
+    t = np.arange(steps) * dt
+    knots = max(2, int(round((t[-1] - t_free) / knot_s)) + 1)
+    t_knots = np.linspace(t_free, t[-1], knots)
+    free = t >= t_free
+
+    def actions_for(deltas: np.ndarray) -> np.ndarray:  # (P, knots, n_act) -> (steps, P, n_act)
+        out = np.empty((steps, len(deltas), n_act))
+        for p, d in enumerate(deltas):
+            for j in range(n_act):
+                out[:, p, j] = base_actions[:, j] + free * np.interp(t, t_knots, d[:, j])
+        return np.clip(out, -1.0, 1.0)
+
+    def cost(m: Any) -> float:
+        c = m.time_outside
+        if yaw_ratio is not None and not m.spin_out:
+            c += 0.1 * max(0.0, m.yaw_rmse / base.yaw_rmse - yaw_ratio) / yaw_ratio
+        return c
+
+    def ok(m: Any) -> bool:
+        return yaw_ratio is None or (not m.spin_out and m.yaw_rmse <= yaw_ratio * base.yaw_rmse)
+
+    rng = np.random.default_rng(rng_seed)
+    mean = np.zeros((knots, n_act))
+    std = np.full((knots, n_act), 0.3)
+    best, best_cost, history = base, cost(base), []
+    for _ in range(generations):
+        deltas = mean + std * rng.standard_normal((population, knots, n_act))
+        deltas[0] = mean  # the current mean is always a candidate
+        ms = _metrics(_OpenLoop(actions_for(deltas)), vehicle, scenario, seed, population)
+        costs = np.array([cost(m) for m in ms])
+        order = np.argsort(costs, kind="stable")
+        top = deltas[order[:elite]]
+        mean, std = top.mean(axis=0), np.maximum(top.std(axis=0), 0.02)
+        k = int(order[0])
+        if costs[k] < best_cost and ok(ms[k]):
+            best, best_cost = ms[k], float(costs[k])
+        history.append(float(best.time_outside))
+    return {"vehicle": vehicle, "scenario": scenario, "seed": seed, "baseline": base.as_dict(),
+            "best": best.as_dict(), "history": history, "yaw_ratio": yaw_ratio, "correction_from_s": t_free}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--vehicle", action="append", default=[], help="preset (default: sedan and 4wdev)")
+    ap.add_argument("--scenario", action="append", default=[], help=f"named scenario (default: {DEFAULT_CASES})")
+    ap.add_argument("--seed", type=int, default=0, help="the sensor-noise seed")
+    ap.add_argument("--generations", type=int, default=40)
+    ap.add_argument("--population", type=int, default=128)
+    ap.add_argument("--knot-s", type=float, default=0.1)
+    ap.add_argument("--yaw-ratio", type=float, default=1.1, help="the tracking search's yaw RMSE bound")
+    ap.add_argument("--out", type=Path, default=Path("runs/headroom"))
+    args = ap.parse_args(argv)
+    from fourws_gym.config import check_int, check_range
+
+    try:
+        check_int("--generations", args.generations, 1, 100_000)
+        check_int("--population", args.population, 4, 100_000)
+        check_range("--knot-s", args.knot_s, 0.01, 10.0)
+        check_range("--yaw-ratio", args.yaw_ratio, 1.0, 100.0)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    vehicles = args.vehicle or ["sedan", "4wdev"]
+    cases = args.scenario or list(DEFAULT_CASES)
+    t0 = time.time()
+    results = []
+    for veh in vehicles:
+        for sc in cases:
+            for ratio in (None, args.yaw_ratio):
+                r = search(veh, sc, args.seed, args.population, max(2, args.population // 8), args.generations,
+                           args.knot_s, ratio)
+                results.append(r)
+                print(f"{veh} {sc} {'tracking' if ratio else 'outside only'}: baseline "
+                      f"{100 * r['baseline']['time_outside']:.1f} % -> {100 * r['best']['time_outside']:.1f} %",
+                      flush=True)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "headroom.json").write_text(json.dumps(results, indent=1))
+    lines = [
+        "# Headroom: open-loop search below AnalyticFourWS",
+        "",
+        f"`python -m agents.headroom {' '.join(argv if argv is not None else sys.argv[1:])}` in "
+        f"{time.time() - t0:.0f} s; noise seed {args.seed}, {args.generations} generations of "
+        f"{args.population}, knots every {args.knot_s} s. An upper bound on the least time outside S_c "
+        "that foresight of the maneuver reaches with the front overlay and rear steer.",
+        "",
+        "| vehicle | case | AnalyticFourWS | goal limit | outside only | with yaw RMSE <= "
+        f"{args.yaw_ratio} x (yaw RMSE ratio) |",
+        "|---|---|---:|---:|---:|---:|",
+    ]
+    for k in range(0, len(results), 2):
+        a, b = results[k], results[k + 1]
+        base = a["baseline"]["time_outside"]
+        limit = LIMIT_FACTOR.get(a["vehicle"], 0.5) * base
+        ratio = b["best"]["yaw_rmse"] / a["baseline"]["yaw_rmse"]
+        lines.append(
+            f"| {a['vehicle']} | {a['scenario']} | {100 * base:.1f} % | {100 * limit:.1f} % | "
+            f"{100 * a['best']['time_outside']:.1f} % | {100 * b['best']['time_outside']:.1f} % ({ratio:.2f}) |"
+        )
+    (args.out / "headroom.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,27 @@
+"""agents.headroom: the open-loop search starts exactly at AnalyticFourWS's run."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from agents.headroom import _metrics, _OpenLoop, _Recorder, search
+from fourws_gym.controllers import AnalyticFourWS
+
+
+def test_replaying_the_baseline_actions_reproduces_its_run() -> None:
+    """The search's zero correction is the baseline: replaying its recorded actions open loop
+    on the same noise seed gives the same metrics, bit for bit, in every sub-env."""
+    rec = _Recorder(AnalyticFourWS("4wdev", "front_rear"))
+    base = _metrics(rec, "4wdev", "fmvss126_swd", 3, 1)[0]
+    actions = np.repeat(np.stack(rec.actions), 3, axis=1)
+    replay = _metrics(_OpenLoop(actions), "4wdev", "fmvss126_swd", 3, 3)
+    assert base.time_outside > 0.05  # a case with something to improve
+    assert all(m == base for m in replay)
+
+
+def test_search_finds_less_time_outside_on_a_friction_drop() -> None:
+    """Acting only from the drop on, with foresight of it, five generations already cut the baseline's time outside."""
+    r = search("sedan", "friction_drop", population=32, elite=4, generations=5)
+    assert r["baseline"]["time_outside"] > 0.03
+    assert r["best"]["time_outside"] < 0.8 * r["baseline"]["time_outside"]
+    assert not r["best"]["spin_out"]
