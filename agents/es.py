@@ -71,6 +71,10 @@ class ESSettings:
     :param spin_weight: fitness penalty per spun-out episode [reward per step]
     :param l2: decoupled weight decay on theta per generation (times lr)
     :param stats_episodes: base-controller episodes for the observation statistics
+    :param ignore_observations: FourWS-v0 observation names (:data:`fourws_gym.spec.FOURWS_OBS`)
+        the residual does not see: their scale is set to infinity, so their normalized input
+        is exactly 0 (e.g. ``[beta_hat]``: the EKF's sideslip, which a friction drop throws off
+        while the friction estimate lags)
     """
 
     hidden: int = 16
@@ -84,21 +88,29 @@ class ESSettings:
     spin_weight: float = 0.0
     l2: float = 0.0
     stats_episodes: int = 256
+    ignore_observations: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
-        check_int("algo_kwargs.hidden", self.hidden, 0, 1024)
-        check_int("algo_kwargs.pairs", self.pairs, 1, 4096)
-        check_int("algo_kwargs.episodes", self.episodes, 1, 4096)
-        check_range("algo_kwargs.sigma", self.sigma, 0.0, 10.0, low_inclusive=False)
-        check_range("algo_kwargs.lr", self.lr, 0.0, 10.0, low_inclusive=False)
+        from fourws_gym.spec import FOURWS_OBS
+
+        for name in self.ignore_observations:
+            if name not in FOURWS_OBS.names:
+                raise ValueError(
+                    f"ignore_observations: {name!r} is not an observation; valid: {list(FOURWS_OBS.names)}"
+                )
+        check_int("hidden", self.hidden, 0, 1024)
+        check_int("pairs", self.pairs, 1, 4096)
+        check_int("episodes", self.episodes, 1, 4096)
+        check_range("sigma", self.sigma, 0.0, 10.0, low_inclusive=False)
+        check_range("lr", self.lr, 0.0, 10.0, low_inclusive=False)
         if self.sigma_end is not None:
-            check_range("algo_kwargs.sigma_end", self.sigma_end, 0.0, 10.0, low_inclusive=False)
+            check_range("sigma_end", self.sigma_end, 0.0, 10.0, low_inclusive=False)
         if self.lr_end is not None:
-            check_range("algo_kwargs.lr_end", self.lr_end, 0.0, 10.0)
-        check_range("algo_kwargs.cost_weight", self.cost_weight, 0.0, 100.0)
-        check_range("algo_kwargs.spin_weight", self.spin_weight, 0.0, 100.0)
-        check_range("algo_kwargs.l2", self.l2, 0.0, 1.0)
-        check_int("algo_kwargs.stats_episodes", self.stats_episodes, 1, 1 << 16)
+            check_range("lr_end", self.lr_end, 0.0, 10.0)
+        check_range("cost_weight", self.cost_weight, 0.0, 100.0)
+        check_range("spin_weight", self.spin_weight, 0.0, 100.0)
+        check_range("l2", self.l2, 0.0, 1.0)
+        check_int("stats_episodes", self.stats_episodes, 1, 1 << 16)
 
     @property
     def population(self) -> int:
@@ -348,6 +360,16 @@ def train_es(cfg: Any, run: Path, resume: bool = False, progress_bar: bool = Tru
     else:
         rng = np.random.default_rng(cfg.seed)
         mu, sd = observation_stats(cfg, s.stats_episodes)
+        if s.ignore_observations:
+            from fourws_gym.spec import FOURWS_OBS
+
+            if len(mu) != len(FOURWS_OBS.names):
+                raise ValueError(
+                    f"algo_kwargs.ignore_observations needs FourWS-v0's {len(FOURWS_OBS.names)} observations; "
+                    f"the env stack gives {len(mu)}"
+                )
+            for name in s.ignore_observations:
+                sd[FOURWS_OBS.names.index(name)] = np.inf
         theta = init_theta(rng, len(mu), s.hidden, n_act)
         m, v = np.zeros_like(theta), np.zeros_like(theta)
         gen, num_timesteps, next_eval = 0, 0, 0

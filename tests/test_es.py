@@ -103,6 +103,11 @@ def test_initial_policy_is_exactly_the_base(tmp_path: Path) -> None:
         ({"algo_kwargs": {**TINY_ES["algo_kwargs"], "hiden": 4}}, r"hiden"),
         ({"algo_kwargs": {**TINY_ES["algo_kwargs"], "sigma": -1.0}}, r"sigma"),
         ({"algo_kwargs": {**TINY_ES["algo_kwargs"], "pairs": 0}}, r"pairs"),
+        (
+            {"algo_kwargs": {**TINY_ES["algo_kwargs"], "sigma": -1.0}},
+            r"algo_kwargs: sigma=-1.0 is out of range; allowed: 0.0 < sigma <= 10.0",
+        ),
+        ({"algo_kwargs": {**TINY_ES["algo_kwargs"], "ignore_observations": ["beta"]}}, r"'beta' is not an observation"),
         ({"residual_scale": 0.0}, r"residual_scale"),
     ],
 )
@@ -191,3 +196,27 @@ def test_heldout_comparison_is_paired(tmp_path: Path) -> None:
     r = compare(d, "sedan", episodes=6)
     assert r["reward_difference"] == 0.0
     assert r["agent"] == r["AnalyticFourWS"]
+
+
+def test_ignored_observation_does_not_reach_the_residual(tmp_path: Path) -> None:
+    """``ignore_observations: [beta_hat]``: the trained residual is the same whatever beta_hat
+    is, and still depends on the observations it sees."""
+    from fourws_gym.spec import FOURWS_OBS
+
+    cfg = {**TINY_ES, "total_timesteps": 8_000, "eval_interval": 100_000,
+           "algo_kwargs": {**TINY_ES["algo_kwargs"], "ignore_observations": ["beta_hat"]}}
+    runs = tmp_path / "runs"
+    assert main(["--config", str(write(tmp_path, cfg)), "--runs-dir", str(runs), "--no-progress-bar"]) == 0
+    policy = MLPResidual.load(_run_dir(runs) / "final")
+    env = FourWSVectorEnv(8, vehicle="sedan", scenario="random")
+    obs, _ = env.reset(seed=3)
+    for _ in range(80):
+        obs, *_ = env.step(AnalyticFourWS("sedan").predict(obs)[0])
+    i, j = FOURWS_OBS.names.index("beta_hat"), FOURWS_OBS.names.index("yaw_rate_hat")
+    a = policy.predict(obs)[0]
+    changed = obs.copy()
+    changed[:, i] = np.linspace(-3.0, 3.0, len(obs))
+    np.testing.assert_array_equal(policy.predict(changed)[0], a)
+    other = obs.copy()
+    other[:, j] += 0.5
+    assert np.abs(policy.predict(other)[0] - a).max() > 1e-6
