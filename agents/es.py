@@ -71,6 +71,9 @@ class ESSettings:
     :param spin_weight: fitness penalty per spun-out episode [reward per step]
     :param l2: decoupled weight decay on theta per generation (times lr)
     :param stats_episodes: base-controller episodes for the observation statistics
+    :param cvar_fraction: a member's fitness is the mean over its worst ``cvar_fraction`` of
+        the generation's episodes (conditional value at risk; 1: the mean over all), so that
+        the search weighs the episodes where the car is near losing it
     :param ignore_observations: FourWS-v0 observation names (:data:`fourws_gym.spec.FOURWS_OBS`)
         the residual does not see: their scale is set to infinity, so their normalized input
         is exactly 0 (e.g. ``[beta_hat]``: the EKF's sideslip, which a friction drop throws off
@@ -88,6 +91,7 @@ class ESSettings:
     spin_weight: float = 0.0
     l2: float = 0.0
     stats_episodes: int = 256
+    cvar_fraction: float = 1.0
     ignore_observations: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
@@ -111,6 +115,7 @@ class ESSettings:
         check_range("spin_weight", self.spin_weight, 0.0, 100.0)
         check_range("l2", self.l2, 0.0, 1.0)
         check_int("stats_episodes", self.stats_episodes, 1, 1 << 16)
+        check_range("cvar_fraction", self.cvar_fraction, 0.0, 1.0, low_inclusive=False)
 
     @property
     def population(self) -> int:
@@ -281,14 +286,26 @@ def population_fitness(
         done |= term | trunc
     per_step = rew / np.maximum(steps, 1)
     outside = cost / np.maximum(steps, 1)
-    fit = per_step - s.cost_weight * outside - s.spin_weight * spin
+    fit = (per_step - s.cost_weight * outside - s.spin_weight * spin).reshape(P, E)
     return {
-        "fitness": fit.reshape(P, E).mean(axis=1),
+        "fitness": member_fitness(fit, s.cvar_fraction),
         "reward": per_step.reshape(P, E).mean(axis=1),
         "outside": cost.reshape(P, E).sum(axis=1) / steps.reshape(P, E).sum(axis=1),
         "spin": spin.reshape(P, E).mean(axis=1),
         "steps": steps.reshape(P, E).sum(axis=1),
     }
+
+
+def member_fitness(episode_fitness: np.ndarray, cvar_fraction: float = 1.0) -> np.ndarray:
+    """Each member's fitness from its episodes': the mean over its worst ``cvar_fraction`` of
+    them (at least one).
+
+    :param episode_fitness: (P, E) per-member, per-episode fitness
+    :param cvar_fraction: share of the worst episodes averaged, (0, 1]
+    :return: (P,)
+    """
+    worst = max(1, int(np.ceil(cvar_fraction * episode_fitness.shape[1])))
+    return np.sort(episode_fitness, axis=1)[:, :worst].mean(axis=1)
 
 
 def centered_ranks(x: np.ndarray) -> np.ndarray:

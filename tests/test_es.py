@@ -220,3 +220,14 @@ def test_ignored_observation_does_not_reach_the_residual(tmp_path: Path) -> None
     other = obs.copy()
     other[:, j] += 0.5
     assert np.abs(policy.predict(other)[0] - a).max() > 1e-6
+
+
+def test_cvar_fitness_averages_each_members_worst_episodes() -> None:
+    from agents.es import member_fitness
+
+    fit = np.array([[1.0, 5.0, 2.0, 9.0, 3.0, 7.0, 4.0, 8.0], [0.0, 0.0, 0.0, 0.0, 10.0, 10.0, 10.0, 10.0]])
+    np.testing.assert_allclose(member_fitness(fit), [4.875, 5.0])
+    np.testing.assert_allclose(member_fitness(fit, 0.25), [1.5, 0.0])  # the worst 2 of 8
+    np.testing.assert_allclose(member_fitness(fit, 0.01), [1.0, 0.0])  # at least one episode
+    with pytest.raises(ValueError, match="cvar_fraction"):
+        settings({"cvar_fraction": 0.0})
