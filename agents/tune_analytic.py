@@ -16,7 +16,11 @@ point of the share of steps outside S_c costs ``OUTSIDE_PENALTY`` / 100. (With t
 a spin penalty of 10 alone the search traded safety for yaw tracking: 0.9 % spins and 7.8 %
 outside on the sedan's held-out training episodes, and spins on the benchmark's friction
 drops.) Candidates differ by ~0.01 while one spun episode in 256 moves the objective by
-0.12, so use ``--episodes`` >= 1024. The record (every candidate's objective,
+0.12, so use ``--episodes`` >= 1024. A candidate replaces the current best only if its
+paired improvement (per episode index, summed over the configurations) exceeds ``--accept-z``
+standard errors of that improvement (0: any improvement, the first releases' rule), so that a
+change within the episode-to-episode noise does not move a gain. The search starts from
+:data:`START_GAINS` (AnalyticGains' values before any tuning). The record (every candidate's objective,
 time outside S_c, spin-out rate and yaw RMSE) is written as JSON; AnalyticGains' defaults are
 set from its ``best`` entry (tests/test_controllers.py checks they agree).
 """
@@ -26,6 +30,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -53,6 +58,12 @@ GRIDS: dict[str, tuple[float, ...]] = {
     "k_yaw_rear": (0.0, 0.05, 0.1, 0.2, 0.4),
 }
 SEED0 = 10_000
+# the gains before any tuning: every search starts here, so the command alone reproduces it
+START_GAINS = AnalyticGains(
+    k_yaw=1.5, k_yaw_rear=0.1, k_yaw_rear_4ws=0.5, k_beta_rate=0.1, k_beta=0.0, front_margin=0.4,
+    rear_margin=1.2, rear_release=0.0, yaw_margin=0.7, ay_slack=0.1, ff_nonlinear=1.0,
+    yaw_moment_bandwidth=8.0, front_gate=0.0, threshold=0.05,
+)
 SPIN_PENALTY = 30.0
 OUTSIDE_PENALTY = 1.0
 
@@ -60,6 +71,7 @@ OUTSIDE_PENALTY = 1.0
 def evaluate(gains: AnalyticGains, envs: dict[tuple[str, str], FourWSVectorEnv]) -> dict[str, Any]:
     """Objective and diagnostics of one gain set."""
     total = 0.0
+    per_episode = 0.0
     detail = {}
     for (veh, act), env in envs.items():
         ctrl = AnalyticFourWS(veh, act, gains)
@@ -80,7 +92,18 @@ def evaluate(gains: AnalyticGains, envs: dict[tuple[str, str], FourWSVectorEnv])
             mean_reward - SPIN_PENALTY * float(roll.terminated.mean())
             - OUTSIDE_PENALTY * detail[f"{veh}/{act}"]["time_outside"]
         )
-    return {"objective": total, "detail": detail}
+        ep_outside = (cost * mask).sum(axis=0) / np.maximum(mask.sum(axis=0), 1)
+        per_episode = per_episode + (
+            roll.reward.sum(axis=0) / full - SPIN_PENALTY * roll.terminated - OUTSIDE_PENALTY * ep_outside
+        )
+    return {"objective": total, "detail": detail, "per_episode": np.asarray(per_episode, dtype=float)}
+
+
+def improvement(cand: dict[str, Any], best: dict[str, Any]) -> tuple[float, float]:
+    """Paired mean per-episode objective improvement of ``cand`` over ``best`` and its
+    standard error."""
+    d = cand["per_episode"] - best["per_episode"]
+    return float(d.mean()), float(d.std(ddof=1) / np.sqrt(len(d)))
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -88,15 +111,22 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--episodes", type=int, default=256, help="training episodes per configuration")
     ap.add_argument("--rounds", type=int, default=2, help="coordinate-search passes")
     ap.add_argument("--out", type=Path, default=Path("agents/results/analytic_tuning.json"))
+    ap.add_argument("--accept-z", type=float, default=2.0,
+                    help="standard errors the paired improvement must exceed to accept a candidate")
     args = ap.parse_args(argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
     t0 = time.time()
     envs = {
         (veh, act): FourWSVectorEnv(args.episodes, vehicle=veh, actuators=act, scenario="random")
         for veh, act in CONFIGS
     }
-    best = AnalyticGains()
+    best = START_GAINS
     best_eval = evaluate(best, envs)
-    history = [{"gains": dataclasses.asdict(best), **best_eval}]
+
+    def entry(g: AnalyticGains, ev: dict[str, Any], **extra: Any) -> dict[str, Any]:
+        return {"gains": dataclasses.asdict(g), **{k: v for k, v in ev.items() if k != "per_episode"}, **extra}
+
+    history = [entry(best, best_eval)]
     print(f"start objective {best_eval['objective']:.4f}")
     for rnd in range(args.rounds):
         for name, grid in GRIDS.items():
@@ -105,20 +135,24 @@ def main(argv: list[str] | None = None) -> None:
                     continue
                 cand = dataclasses.replace(best, **{name: value})
                 ev = evaluate(cand, envs)
-                history.append({"gains": dataclasses.asdict(cand), **ev})
-                if ev["objective"] > best_eval["objective"] + 1e-6:
+                gain, se = improvement(ev, best_eval)
+                accepted = gain > max(args.accept_z * se, 1e-9)
+                history.append(entry(cand, ev, improvement=gain, improvement_se=se, accepted=accepted))
+                if accepted:
                     best, best_eval = cand, ev
-                    print(f"round {rnd} {name}={value}: objective {ev['objective']:.4f}")
+                    print(f"round {rnd} {name}={value}: objective {ev['objective']:.4f} "
+                          f"(+{gain:.4f} +- {se:.4f})", flush=True)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     record = {
-        "command": "python -m agents.tune_analytic " + " ".join(argv or []),
+        "command": " ".join(["python -m agents.tune_analytic", *argv]),
+        "acceptance": f"paired per-episode improvement > {args.accept_z} standard errors",
         "objective": "sum over configurations of (the reward per step of the full episode - "
         f"{SPIN_PENALTY} x the spin-out rate - {OUTSIDE_PENALTY} x the share of steps outside S_c) "
         "on random training episodes",
         "configurations": [f"{v}/{a}" for v, a in CONFIGS],
         "episodes_per_configuration": args.episodes,
         "seeds": f"{SEED0}..{SEED0 + args.episodes - 1}",
-        "best": {"gains": dataclasses.asdict(best), **best_eval},
+        "best": entry(best, best_eval),
         "default_start": history[0],
         "candidates": history,
         "wall_clock_s": round(time.time() - t0, 1),
