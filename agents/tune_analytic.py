@@ -18,8 +18,9 @@ outside on the sedan's held-out training episodes, and spins on the benchmark's 
 drops.) Candidates differ by ~0.01 while one spun episode in 256 moves the objective by
 0.12, so use ``--episodes`` >= 1024. A candidate replaces the current best only if its
 paired improvement (per episode index, summed over the configurations) exceeds ``--accept-z``
-standard errors of that improvement (0: any improvement, the first releases' rule), so that a
-change within the episode-to-episode noise does not move a gain. The search starts from
+standard errors of that improvement, so that a change within the episode-to-episode noise
+does not move a gain; the default 0 accepts any improvement of the objective, the rule the
+committed record (``--episodes 1024``) was made with. The search starts from
 :data:`START_GAINS` (AnalyticGains' values before any tuning). The record (every candidate's objective,
 time outside S_c, spin-out rate and yaw RMSE) is written as JSON; AnalyticGains' defaults are
 set from its ``best`` entry (tests/test_controllers.py checks they agree).
@@ -111,8 +112,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--episodes", type=int, default=256, help="training episodes per configuration")
     ap.add_argument("--rounds", type=int, default=2, help="coordinate-search passes")
     ap.add_argument("--out", type=Path, default=Path("agents/results/analytic_tuning.json"))
-    ap.add_argument("--accept-z", type=float, default=2.0,
-                    help="standard errors the paired improvement must exceed to accept a candidate")
+    ap.add_argument("--accept-z", type=float, default=0.0,
+                    help="standard errors the paired improvement must exceed to accept a candidate "
+                         "(0: any improvement of the objective, the rule of the committed record)")
     args = ap.parse_args(argv)
     argv = list(sys.argv[1:] if argv is None else argv)
     t0 = time.time()
@@ -136,7 +138,10 @@ def main(argv: list[str] | None = None) -> None:
                 cand = dataclasses.replace(best, **{name: value})
                 ev = evaluate(cand, envs)
                 gain, se = improvement(ev, best_eval)
-                accepted = gain > max(args.accept_z * se, 1e-9)
+                if args.accept_z > 0:
+                    accepted = gain > args.accept_z * se
+                else:  # the committed record's rule: any improvement of the objective
+                    accepted = ev["objective"] > best_eval["objective"] + 1e-6
                 history.append(entry(cand, ev, improvement=gain, improvement_se=se, accepted=accepted))
                 if accepted:
                     best, best_eval = cand, ev
@@ -145,7 +150,8 @@ def main(argv: list[str] | None = None) -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     record = {
         "command": " ".join(["python -m agents.tune_analytic", *argv]),
-        "acceptance": f"paired per-episode improvement > {args.accept_z} standard errors",
+        "acceptance": (f"paired per-episode improvement > {args.accept_z} standard errors" if args.accept_z > 0
+                       else "any improvement of the objective"),
         "objective": "sum over configurations of (the reward per step of the full episode - "
         f"{SPIN_PENALTY} x the spin-out rate - {OUTSIDE_PENALTY} x the share of steps outside S_c) "
         "on random training episodes",
