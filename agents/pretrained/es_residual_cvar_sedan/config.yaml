@@ -13,7 +13,7 @@ eval_seeds:
 - 1
 eval_episodes: 32
 symmetric: false
-residual_scale: 0.5
+residual_scale: 0.25
 residual_gains:
   k_yaw: 1.0
   k_yaw_rear: 0.1
@@ -49,4 +49,6 @@ algo_kwargs:
   episodes: 32
   sigma: 0.05
   lr: 0.02
-  cost_weight: 0.5
+  cost_weight: 2.0
+  spin_weight: 1.0
+  cvar_fraction: 0.25
