@@ -185,20 +185,12 @@ def save_checkpoint(
     if keep is not None:
         prefix = target.name.rsplit("_", 1)[0] + "_"
         mine = sorted(
-            (d for d in target.parent.iterdir() if d.is_dir() and d.name.startswith(prefix) and _complete(d)),
-            key=lambda d: _timesteps(d) or 0,
+            (n, d) for d in target.parent.iterdir()
+            if d.is_dir() and d.name.startswith(prefix) and (n := _timesteps(d)) is not None
         )
-        for d in mine[:-keep]:
+        for _, d in mine[:-keep]:
             shutil.rmtree(d, ignore_errors=True)
     return target
-
-
-def _complete(d: Path) -> bool:
-    try:
-        state = json.loads((d / STATE).read_text())
-        return isinstance(state, dict) and "files" in state
-    except (OSError, ValueError):
-        return False
 
 
 def _timesteps(d: Path) -> int | None:

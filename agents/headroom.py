@@ -23,7 +23,8 @@ Two searches per case:
   <= ``--yaw-ratio`` x AnalyticFourWS's (a penalty on the excess).
 
 The table compares both with AnalyticFourWS and with the benchmark's goal limit for the agents
-(``--limit-factor`` x AnalyticFourWS: 0.5 on the sedan, 0.75 on the 4WDEV). Writes
+(:func:`agents.report.time_outside_limit` x AnalyticFourWS: 0.5 on the sedan the agents
+were trained on, 0.75 on any other vehicle). Writes
 ``--out`` (default ``runs/headroom/headroom.json`` and ``headroom.md``).
 """
 
@@ -39,7 +40,7 @@ from typing import Any
 import numpy as np
 
 DEFAULT_CASES = ("fmvss126_swd", "mu_jump", "friction_drop")
-LIMIT_FACTOR = {"sedan": 0.5, "4wdev": 0.75}
+TRAINED_VEHICLE = "sedan"  # the shipped agents' training vehicle: every other one is "unseen"
 
 
 class _Recorder:
@@ -68,7 +69,9 @@ class _OpenLoop:
         return self.actions[k].astype(np.float32), state
 
 
-def _metrics(policy: Any, vehicle: str, scenario: str, seed: int, n: int) -> list[Any]:
+def _metrics(policy: Any, vehicle: str, scenario: str, seed: int, n: int) -> tuple[list[Any], float]:
+    """Each sub-env's episode metrics on ``scenario`` (all seeded ``seed``) and the control
+    step [s]."""
     from fourws_gym.envs.vector_env import FourWSVectorEnv
     from fourws_gym.evaluation import episode_metrics, rollout
     from fourws_gym.params import load_vehicle
@@ -79,7 +82,7 @@ def _metrics(policy: Any, vehicle: str, scenario: str, seed: int, n: int) -> lis
     roll = rollout(policy, env, seed=[seed] * n)
     env.close()
     steps = int(round(man.duration / roll.dt))
-    return [episode_metrics(roll.episode(i), bool(roll.terminated[i]), roll.dt, steps) for i in range(n)]
+    return [episode_metrics(roll.episode(i), bool(roll.terminated[i]), roll.dt, steps) for i in range(n)], roll.dt
 
 
 def search(vehicle: str, scenario: str, seed: int = 0, population: int = 128, elite: int = 16,
@@ -108,10 +111,10 @@ def search(vehicle: str, scenario: str, seed: int = 0, population: int = 128, el
     t_free = man.friction.t_jump if after_friction_change and man.friction.t_jump < man.duration else 0.0
 
     rec = _Recorder(AnalyticFourWS(vehicle, "front_rear"))
-    base = _metrics(rec, vehicle, scenario, seed, 1)[0]
+    runs, dt = _metrics(rec, vehicle, scenario, seed, 1)
+    base = runs[0]
     base_actions = np.stack(rec.actions)[:, 0, :]  # (steps, n_act)
     steps, n_act = base_actions.shape
-    dt = 0.01
     t = np.arange(steps) * dt
     knots = max(2, int(round((t[-1] - t_free) / knot_s)) + 1)
     t_knots = np.linspace(t_free, t[-1], knots)
@@ -140,7 +143,7 @@ def search(vehicle: str, scenario: str, seed: int = 0, population: int = 128, el
     for _ in range(generations):
         deltas = mean + std * rng.standard_normal((population, knots, n_act))
         deltas[0] = mean  # the current mean is always a candidate
-        ms = _metrics(_OpenLoop(actions_for(deltas)), vehicle, scenario, seed, population)
+        ms, _ = _metrics(_OpenLoop(actions_for(deltas)), vehicle, scenario, seed, population)
         costs = np.array([cost(m) for m in ms])
         order = np.argsort(costs, kind="stable")
         top = deltas[order[:elite]]
@@ -164,6 +167,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--yaw-ratio", type=float, default=1.1, help="the tracking search's yaw RMSE bound")
     ap.add_argument("--out", type=Path, default=Path("runs/headroom"))
     args = ap.parse_args(argv)
+    from agents.report import time_outside_limit
     from fourws_gym.config import check_int, check_range
 
     try:
@@ -204,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
     for k in range(0, len(results), 2):
         a, b = results[k], results[k + 1]
         base = a["baseline"]["time_outside"]
-        limit = LIMIT_FACTOR.get(a["vehicle"], 0.5) * base
+        limit = time_outside_limit("trained" if a["vehicle"] == TRAINED_VEHICLE else "unseen") * base
         ratio = b["best"]["yaw_rmse"] / a["baseline"]["yaw_rmse"]
         lines.append(
             f"| {a['vehicle']} | {a['scenario']} | {100 * base:.1f} % | {100 * limit:.1f} % | "

@@ -42,22 +42,34 @@ def worse(a: float, b: float, key: str) -> bool:
     return a > b * (1.0 + TIE_REL) + TIE_ABS.get(key, 0.0)
 
 
+def tolerance_factor(role: str) -> float:
+    """How much wider every goal tolerance is on a vehicle of ``role`` ("trained" or
+    "unseen"): 1 or 1.5."""
+    return 1.0 if role == "trained" else 1.5
+
+
+def time_outside_limit(role: str) -> float:
+    """The goal's time-outside limit as a share of AnalyticFourWS's (where the baseline is
+    outside more than 5 %): 0.5 on the trained vehicle, 0.75 on an unseen one."""
+    return 0.5 * tolerance_factor(role)
+
+
 def evaluate_goals(
     agent: str, vehicle: str, role: str, table: Table, suite: Sequence[str]
 ) -> dict[str, dict[str, Any]]:
     """The agents' goal criteria against AnalyticFourWS on ``vehicle`` (on an unseen vehicle
     every tolerance is 1.5x wider)."""
-    f = 1.0 if role == "trained" else 1.5
+    f = tolerance_factor(role)
     out: dict[str, dict[str, Any]] = {}
     fails = []
     for s in suite:
         a, b = _m(table, agent, vehicle, s)["time_outside"], _m(table, REFERENCE, vehicle, s)["time_outside"]
-        limit = (0.5 * f) * b if b > 0.05 else f * b
+        limit = time_outside_limit(role) * b if b > 0.05 else f * b
         if a > limit + 1e-12:
             fails.append(f"{s}: {100 * a:.1f} % vs limit {100 * limit:.1f} % (AnalyticFourWS {100 * b:.1f} %)")
     out["time_outside"] = {
         "pass": not fails,
-        "criterion": f"<= {0.5 * f:g} x AnalyticFourWS where it exceeds 5 %, never above {f:g} x it",
+        "criterion": f"<= {time_outside_limit(role):g} x AnalyticFourWS where it exceeds 5 %, never above {f:g} x it",
         "detail": "; ".join(fails) or "met on every maneuver",
     }
     spins = [

@@ -12,9 +12,9 @@ def test_replaying_the_baseline_actions_reproduces_its_run() -> None:
     """The search's zero correction is the baseline: replaying its recorded actions open loop
     on the same noise seed gives the same metrics, bit for bit, in every sub-env."""
     rec = _Recorder(AnalyticFourWS("4wdev", "front_rear"))
-    base = _metrics(rec, "4wdev", "fmvss126_swd", 3, 1)[0]
+    base = _metrics(rec, "4wdev", "fmvss126_swd", 3, 1)[0][0]
     actions = np.repeat(np.stack(rec.actions), 3, axis=1)
-    replay = _metrics(_OpenLoop(actions), "4wdev", "fmvss126_swd", 3, 3)
+    replay, _ = _metrics(_OpenLoop(actions), "4wdev", "fmvss126_swd", 3, 3)
     assert base.time_outside > 0.05  # a case with something to improve
     assert all(m == base for m in replay)
 
