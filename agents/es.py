@@ -17,7 +17,8 @@ centre, each driving the generation's ``episodes`` fresh training episodes (rand
 curriculum with plant randomization, seeds 5_000_000 + ...: never the validation seeds
 20_000 + ... nor the benchmark's named maneuvers); fitness = the per-step reward of each
 episode - ``cost_weight`` x its share of steps outside S_c - ``spin_weight`` x spun, averaged
-over the episodes; centered ranks; Adam ascent on the rank-weighted sum of eps.
+over the episodes (or over the worst ``cvar_fraction`` of them, mixed with the mean by
+``cvar_weight``); centered ranks; Adam ascent on the rank-weighted sum of eps.
 
 Policy (:class:`MLPResidual`, numpy, mirror-symmetric by construction)::
 
@@ -25,7 +26,9 @@ Policy (:class:`MLPResidual`, numpy, mirror-symmetric by construction)::
     f(x) = tanh(W2 tanh(W1 x + b1) + b2)      # W2 = b2 = 0 at the start: exactly the base
     residual(o) = (f(x) - f(M x)) / 2         # M: the observation mirror, so residual(M o) = -residual(o)
 
-and the env applies clip(AnalyticFourWS(o) + residual_scale x residual(o), -1, 1) through
+optionally times a gate in [0, 1] on the observed envelope margin (``residual_gate``: the
+residual acts only near the edge of S_c), and the env applies
+clip(AnalyticFourWS(o) + residual_scale x residual(o), -1, 1) through
 :class:`fourws_gym.wrappers.ResidualAction`, like every residual agent here.
 
 The run directory is agents.train's: ``config.yaml``, ``tb/`` (TensorBoard: fitness,
@@ -78,6 +81,14 @@ class ESSettings:
         the residual does not see: their scale is set to infinity, so their normalized input
         is exactly 0 (e.g. ``[beta_hat]``: the EKF's sideslip, which a friction drop throws off
         while the friction estimate lags)
+    :param cvar_weight: weight of the worst-``cvar_fraction`` mean in a member's fitness, the
+        rest on the mean over all episodes (1: CVaR alone), so that the search still sees the
+        easy episodes, where the residual should leave the base alone
+    :param residual_gate: (margin_full, margin_off): the residual is multiplied by
+        clip((margin_off - m) / (margin_off - margin_full), 0, 1) of the observed envelope
+        margin m (``envelope_margin_hat``, 1 - the largest estimated utilization): off far
+        inside S_c (m >= margin_off), whole near its edge (m <= margin_full); None: no gate.
+        Even in the mirror, so the residual stays mirror-symmetric
     """
 
     hidden: int = 16
@@ -93,6 +104,8 @@ class ESSettings:
     stats_episodes: int = 256
     cvar_fraction: float = 1.0
     ignore_observations: tuple[str, ...] = ()
+    cvar_weight: float = 1.0
+    residual_gate: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         from fourws_gym.spec import FOURWS_OBS
@@ -116,6 +129,17 @@ class ESSettings:
         check_range("l2", self.l2, 0.0, 1.0)
         check_int("stats_episodes", self.stats_episodes, 1, 1 << 16)
         check_range("cvar_fraction", self.cvar_fraction, 0.0, 1.0, low_inclusive=False)
+        check_range("cvar_weight", self.cvar_weight, 0.0, 1.0)
+        if self.residual_gate is not None:
+            if len(self.residual_gate) != 2:
+                raise ValueError(f"residual_gate={self.residual_gate!r} must be (margin_full, margin_off)")
+            check_range("residual_gate[0]", self.residual_gate[0], -1.0, 1.0)
+            check_range("residual_gate[1]", self.residual_gate[1], -1.0, 1.0)
+            if not self.residual_gate[0] < self.residual_gate[1]:
+                raise ValueError(
+                    f"residual_gate={tuple(self.residual_gate)!r} must be (margin_full, margin_off) "
+                    "with margin_full < margin_off"
+                )
 
     @property
     def population(self) -> int:
@@ -167,8 +191,34 @@ def _forward(p: dict[str, np.ndarray], x: np.ndarray) -> np.ndarray:
     return np.tanh(np.einsum("peh,pah->pea", h, p["W2"]) + p["b2"][:, None, :])
 
 
+Gate = tuple[int, float, float]  # (observation index of the envelope margin, margin_full, margin_off)
+
+
+def gate_for(residual_gate: tuple[float, float] | None, n_obs: int) -> Gate | None:
+    """The gate of :attr:`ESSettings.residual_gate` on FourWS-v0's observation layout."""
+    if residual_gate is None:
+        return None
+    from fourws_gym.spec import FOURWS_OBS
+
+    if n_obs != len(FOURWS_OBS.names):
+        raise ValueError(
+            f"algo_kwargs.residual_gate needs FourWS-v0's {len(FOURWS_OBS.names)} observations; "
+            f"the env stack gives {n_obs}"
+        )
+    return FOURWS_OBS.names.index("envelope_margin_hat"), float(residual_gate[0]), float(residual_gate[1])
+
+
+def gate_factor(obs: np.ndarray, gate: Gate | None) -> np.ndarray | float:
+    """The residual's gate (..., 1) in [0, 1] on raw observations (1 when there is no gate)."""
+    if gate is None:
+        return 1.0
+    i, full, off = gate
+    return np.clip((off - obs[..., i : i + 1]) / (off - full), 0.0, 1.0)
+
+
 def population_residual(
-    thetas: np.ndarray, obs: np.ndarray, mu: np.ndarray, sd: np.ndarray, hidden: int, n_act: int
+    thetas: np.ndarray, obs: np.ndarray, mu: np.ndarray, sd: np.ndarray, hidden: int, n_act: int,
+    gate: Gate | None = None,
 ) -> np.ndarray:
     """Mirror-symmetric residuals of P members on their own E observations each.
 
@@ -176,11 +226,12 @@ def population_residual(
     :param obs: (P, E, n_obs) FourWS-v0 observations
     :param mu: observation mean (mirror-odd components 0), (n_obs,)
     :param sd: observation scale, (n_obs,)
+    :param gate: :func:`gate_for`'s gate on the envelope margin, or None
     :return: (P, E, n_act) residual actions in [-1, 1]
     """
     p = unpack(thetas, obs.shape[-1], hidden, n_act)
     x = np.clip((obs - mu) / sd, -10.0, 10.0)
-    return 0.5 * (_forward(p, x) - _forward(p, x * OBS_MIRROR))
+    return 0.5 * (_forward(p, x) - _forward(p, x * OBS_MIRROR)) * gate_factor(obs, gate)
 
 
 class MLPResidual:
@@ -193,10 +244,14 @@ class MLPResidual:
     :param mu: observation mean
     :param sd: observation scale
     :param n_act: action dimension
+    :param gate: :func:`gate_for`'s gate on the envelope margin, or None
     """
 
-    def __init__(self, theta: np.ndarray, hidden: int, mu: np.ndarray, sd: np.ndarray, n_act: int) -> None:
+    def __init__(
+        self, theta: np.ndarray, hidden: int, mu: np.ndarray, sd: np.ndarray, n_act: int, gate: Gate | None = None
+    ) -> None:
         self.theta = np.asarray(theta, dtype=np.float64)
+        self.gate: Gate | None = None if gate is None else (int(gate[0]), float(gate[1]), float(gate[2]))
         self.hidden, self.n_act = int(hidden), int(n_act)
         self.mu, self.sd = np.asarray(mu, dtype=np.float64), np.asarray(sd, dtype=np.float64)
         if self.theta.shape != (n_params(len(self.mu), self.hidden, self.n_act),):
@@ -211,16 +266,17 @@ class MLPResidual:
         o = np.asarray(observation, dtype=np.float64)
         single = o.ndim == 1
         o2 = o[None] if single else o
-        res = population_residual(self.theta[None], o2[None], self.mu, self.sd, self.hidden, self.n_act)[0]
+        res = population_residual(self.theta[None], o2[None], self.mu, self.sd, self.hidden, self.n_act, self.gate)[0]
         a = res.astype(np.float32)
         return (a[0] if single else a), state
 
     def save(self, directory: Path, extra: dict[str, Any] | None = None) -> None:
-        """``policy.npz`` (theta, mu, sd, hidden, n_act) in ``directory``."""
+        """``policy.npz`` (theta, mu, sd, hidden, n_act, gate) in ``directory``."""
         directory.mkdir(parents=True, exist_ok=True)
         tmp = directory / "policy.tmp.npz"
+        gate = np.zeros(0) if self.gate is None else np.asarray(self.gate, dtype=np.float64)
         np.savez(tmp, theta=self.theta, mu=self.mu, sd=self.sd, hidden=self.hidden, n_act=self.n_act,
-                 extra=json.dumps(extra or {}))
+                 gate=gate, extra=json.dumps(extra or {}))
         os.replace(tmp, directory / "policy.npz")
 
     @classmethod
@@ -232,7 +288,9 @@ class MLPResidual:
         if not path.exists():
             raise ValueError(f"{path} does not exist")
         z = np.load(path)
-        return cls(z["theta"], int(z["hidden"]), z["mu"], z["sd"], int(z["n_act"]))
+        g = z["gate"] if "gate" in z.files else np.zeros(0)  # policies saved before the gate have none
+        gate = None if g.size == 0 else (int(g[0]), float(g[1]), float(g[2]))
+        return cls(z["theta"], int(z["hidden"]), z["mu"], z["sd"], int(z["n_act"]), gate)
 
 
 # ---- training ----------------------------------------------------------------------------------
@@ -260,7 +318,8 @@ def observation_stats(cfg: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def population_fitness(
-    env: Any, thetas: np.ndarray, mu: np.ndarray, sd: np.ndarray, s: ESSettings, n_act: int, seeds: np.ndarray
+    env: Any, thetas: np.ndarray, mu: np.ndarray, sd: np.ndarray, s: ESSettings, n_act: int, seeds: np.ndarray,
+    gate: Gate | None = None,
 ) -> dict[str, np.ndarray]:
     """Every member drives the same episodes ``seeds`` in one batched env of P x E sub-envs.
 
@@ -276,7 +335,7 @@ def population_fitness(
     steps = np.zeros(N)
     spin = np.zeros(N, dtype=bool)
     while not done.all():
-        a = population_residual(thetas, obs.reshape(P, E, -1).astype(np.float64), mu, sd, s.hidden, n_act)
+        a = population_residual(thetas, obs.reshape(P, E, -1).astype(np.float64), mu, sd, s.hidden, n_act, gate)
         obs, r, term, trunc, info = env.step(a.reshape(N, n_act).astype(np.float32))
         live = ~done
         rew += np.where(live, r, 0.0)
@@ -288,7 +347,7 @@ def population_fitness(
     outside = cost / np.maximum(steps, 1)
     fit = (per_step - s.cost_weight * outside - s.spin_weight * spin).reshape(P, E)
     return {
-        "fitness": member_fitness(fit, s.cvar_fraction),
+        "fitness": member_fitness(fit, s.cvar_fraction, s.cvar_weight),
         "reward": per_step.reshape(P, E).mean(axis=1),
         "outside": cost.reshape(P, E).sum(axis=1) / steps.reshape(P, E).sum(axis=1),
         "spin": spin.reshape(P, E).mean(axis=1),
@@ -296,16 +355,20 @@ def population_fitness(
     }
 
 
-def member_fitness(episode_fitness: np.ndarray, cvar_fraction: float = 1.0) -> np.ndarray:
-    """Each member's fitness from its episodes': the mean over its worst ``cvar_fraction`` of
-    them (at least one).
+def member_fitness(episode_fitness: np.ndarray, cvar_fraction: float = 1.0, cvar_weight: float = 1.0) -> np.ndarray:
+    """Each member's fitness from its episodes': ``cvar_weight`` x the mean over its worst
+    ``cvar_fraction`` of them (at least one) + (1 - ``cvar_weight``) x the mean over all.
 
     :param episode_fitness: (P, E) per-member, per-episode fitness
     :param cvar_fraction: share of the worst episodes averaged, (0, 1]
+    :param cvar_weight: weight of that worst-share mean, [0, 1]
     :return: (P,)
     """
     worst = max(1, int(np.ceil(cvar_fraction * episode_fitness.shape[1])))
-    return np.sort(episode_fitness, axis=1)[:, :worst].mean(axis=1)
+    cvar = np.sort(episode_fitness, axis=1)[:, :worst].mean(axis=1)
+    if cvar_weight >= 1.0:
+        return cvar
+    return cvar_weight * cvar + (1.0 - cvar_weight) * episode_fitness.mean(axis=1)
 
 
 def centered_ranks(x: np.ndarray) -> np.ndarray:
@@ -391,6 +454,7 @@ def train_es(cfg: Any, run: Path, resume: bool = False, progress_bar: bool = Tru
         m, v = np.zeros_like(theta), np.zeros_like(theta)
         gen, num_timesteps, next_eval = 0, 0, 0
         best = {"score": None}
+    gate = gate_for(s.residual_gate, len(mu))
     writer = SummaryWriter(str(run / "tb" / "es"))
     bar = tqdm(total=cfg.total_timesteps, initial=min(num_timesteps, cfg.total_timesteps), unit="step",
                unit_scale=True, disable=not progress_bar, desc="ES")
@@ -401,7 +465,7 @@ def train_es(cfg: Any, run: Path, resume: bool = False, progress_bar: bool = Tru
         return res["mean_reward"] - s.cost_weight * res["time_outside"] - s.spin_weight * res["spin_rate"]
 
     def evaluate() -> None:
-        pol = MLPResidual(theta, s.hidden, mu, sd, n_act)
+        pol = MLPResidual(theta, s.hidden, mu, sd, n_act, gate)
         res = validate_policy(pol, cfg, symmetric=False)
         for k, val in res.items():
             writer.add_scalar(f"validation/{k}", val, num_timesteps)
@@ -434,7 +498,7 @@ def train_es(cfg: Any, run: Path, resume: bool = False, progress_bar: bool = Tru
         seeds = TRAIN_SEED + (cfg.seed * 1_000_000 + gen) * s.episodes + np.arange(s.episodes, dtype=np.int64)
         eps = rng.standard_normal((s.pairs, theta.size))
         thetas = np.concatenate([theta + sigma * eps, theta - sigma * eps, theta[None]])
-        res = population_fitness(env, thetas, mu, sd, s, n_act, seeds)
+        res = population_fitness(env, thetas, mu, sd, s, n_act, seeds, gate)
         w = centered_ranks(res["fitness"][:-1])
         grad = ((w[: s.pairs] - w[s.pairs :])[:, None] * eps).sum(axis=0) / (2 * s.pairs * sigma)
         m = 0.9 * m + 0.1 * grad
@@ -456,7 +520,7 @@ def train_es(cfg: Any, run: Path, resume: bool = False, progress_bar: bool = Tru
     writer.close()
     env.close()
     final = run / "final"
-    MLPResidual(theta, s.hidden, mu, sd, n_act).save(final, {"generation": gen, "num_timesteps": num_timesteps})
+    MLPResidual(theta, s.hidden, mu, sd, n_act, gate).save(final, {"generation": gen, "num_timesteps": num_timesteps})
     shutil.copy(run / "config.yaml", final / "config.yaml")
     plot_learning_curve(run)
     (run / "done.json").write_text(json.dumps({"num_timesteps": num_timesteps, "generations": gen}))

@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from fourws_gym.controllers import AnalyticFourWS, AnalyticGains
+from fourws_gym.curriculum import Curriculum
 from fourws_gym.envs.vector_env import FourWSVectorEnv
 from fourws_gym.evaluation import rollout
 
@@ -59,6 +60,7 @@ GRIDS: dict[str, tuple[float, ...]] = {
     "k_yaw_rear": (0.0, 0.05, 0.1, 0.2, 0.4),
 }
 SEED0 = 10_000
+LIMIT_SEED0 = 20_000
 # the gains before any tuning: every search starts here, so the command alone reproduces it
 START_GAINS = AnalyticGains(
     k_yaw=1.5, k_yaw_rear=0.1, k_yaw_rear_4ws=0.5, k_beta_rate=0.1, k_beta=0.0, front_margin=0.4,
@@ -67,23 +69,31 @@ START_GAINS = AnalyticGains(
 )
 SPIN_PENALTY = 30.0
 OUTSIDE_PENALTY = 1.0
+# The limit-handling set (``--limit-episodes``): the training curriculum with its steering
+# amplitudes drawn uniformly between 2.5x and 4.5x the linear steer for mu g instead of skewed
+# towards small ones, and the throttle released at the start of steering in half the episodes
+# instead of a quarter. The default curriculum puts ~12 % of its episodes above 3.5x, where a
+# stability control earns its keep, so its objective barely sees spin-outs there.
+LIMIT_CURRICULUM = Curriculum(steer_level=(2.5, 4.5), steer_level_skew=1.0, coast_probability=0.5)
 
 
-def evaluate(gains: AnalyticGains, envs: dict[tuple[str, str], FourWSVectorEnv]) -> dict[str, Any]:
-    """Objective and diagnostics of one gain set."""
+def evaluate(gains: AnalyticGains, envs: dict[tuple[str, str, str], FourWSVectorEnv]) -> dict[str, Any]:
+    """Objective and diagnostics of one gain set; ``envs`` is keyed by (episode set, vehicle,
+    actuators)."""
     total = 0.0
-    per_episode = 0.0
+    per_set: dict[str, Any] = {}
     detail = {}
-    for (veh, act), env in envs.items():
+    for (eset, veh, act), env in envs.items():
         ctrl = AnalyticFourWS(veh, act, gains)
-        roll = rollout(ctrl, env, seed=SEED0)
+        roll = rollout(ctrl, env, seed=SEED0 if eset == "training" else LIMIT_SEED0)
         full = int(round(env.episode_durations[0] / env.dt))  # random episodes: one duration
         mean_reward = float(np.mean(roll.reward.sum(axis=0) / full))
         mask = np.arange(roll.reward.shape[0])[:, None] <= roll.length[None, :]
         mask[0] = False
         cost = roll.data["cost"]
         err = roll.data["yaw_rate"] - roll.data["yaw_rate_ref"]
-        detail[f"{veh}/{act}"] = {
+        key = f"{veh}/{act}" if eset == "training" else f"{eset}:{veh}/{act}"
+        detail[key] = {
             "mean_reward": mean_reward,
             "time_outside": float((cost * mask).sum() / mask.sum()),
             "spin_rate": float(roll.terminated.mean()),
@@ -91,26 +101,36 @@ def evaluate(gains: AnalyticGains, envs: dict[tuple[str, str], FourWSVectorEnv])
         }
         total += (
             mean_reward - SPIN_PENALTY * float(roll.terminated.mean())
-            - OUTSIDE_PENALTY * detail[f"{veh}/{act}"]["time_outside"]
+            - OUTSIDE_PENALTY * detail[key]["time_outside"]
         )
         ep_outside = (cost * mask).sum(axis=0) / np.maximum(mask.sum(axis=0), 1)
-        per_episode = per_episode + (
+        per_set[eset] = per_set.get(eset, 0.0) + (
             roll.reward.sum(axis=0) / full - SPIN_PENALTY * roll.terminated - OUTSIDE_PENALTY * ep_outside
         )
-    return {"objective": total, "detail": detail, "per_episode": np.asarray(per_episode, dtype=float)}
+    # paired per episode index within a set (summed over the configurations)
+    per_episode = {k: np.asarray(v, dtype=float) for k, v in per_set.items()}
+    return {"objective": total, "detail": detail, "per_episode": per_episode}
 
 
 def improvement(cand: dict[str, Any], best: dict[str, Any]) -> tuple[float, float]:
-    """Paired mean per-episode objective improvement of ``cand`` over ``best`` and its
-    standard error."""
-    d = cand["per_episode"] - best["per_episode"]
-    return float(d.mean()), float(d.std(ddof=1) / np.sqrt(len(d)))
+    """Paired objective improvement of ``cand`` over ``best`` and its standard error: the sum
+    over the episode sets of the mean per-episode difference (as the objective weighs them),
+    its variance the sum of theirs."""
+    gain, var = 0.0, 0.0
+    for k, c in cand["per_episode"].items():
+        d = c - best["per_episode"][k]
+        gain += float(d.mean())
+        var += float(d.var(ddof=1)) / len(d)
+    return gain, float(np.sqrt(var))
 
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--episodes", type=int, default=256, help="training episodes per configuration")
     ap.add_argument("--rounds", type=int, default=2, help="coordinate-search passes")
+    ap.add_argument("--limit-episodes", type=int, default=0,
+                    help="episodes per configuration of the limit-handling set (LIMIT_CURRICULUM; "
+                         "seeds from 20000), added to the objective (0: none)")
     ap.add_argument("--out", type=Path, default=Path("agents/results/analytic_tuning.json"))
     ap.add_argument("--accept-z", type=float, default=0.0,
                     help="standard errors the paired improvement must exceed to accept a candidate "
@@ -118,10 +138,19 @@ def main(argv: list[str] | None = None) -> None:
     args = ap.parse_args(argv)
     argv = list(sys.argv[1:] if argv is None else argv)
     t0 = time.time()
+    if args.episodes < 2 or args.limit_episodes < 0:
+        raise ValueError(f"--episodes={args.episodes} must be >= 2 and --limit-episodes={args.limit_episodes} >= 0")
     envs = {
-        (veh, act): FourWSVectorEnv(args.episodes, vehicle=veh, actuators=act, scenario="random")
+        ("training", veh, act): FourWSVectorEnv(args.episodes, vehicle=veh, actuators=act, scenario="random")
         for veh, act in CONFIGS
     }
+    if args.limit_episodes:
+        envs.update({
+            ("limit", veh, act): FourWSVectorEnv(
+                args.limit_episodes, vehicle=veh, actuators=act, scenario="random", curriculum=LIMIT_CURRICULUM,
+            )
+            for veh, act in CONFIGS
+        })
     best = START_GAINS
     best_eval = evaluate(best, envs)
 
@@ -152,12 +181,15 @@ def main(argv: list[str] | None = None) -> None:
         "command": " ".join(["python -m agents.tune_analytic", *argv]),
         "acceptance": (f"paired per-episode improvement > {args.accept_z} standard errors" if args.accept_z > 0
                        else "any improvement of the objective"),
-        "objective": "sum over configurations of (the reward per step of the full episode - "
+        "objective": "sum over configurations (and episode sets) of (the reward per step of the full episode - "
         f"{SPIN_PENALTY} x the spin-out rate - {OUTSIDE_PENALTY} x the share of steps outside S_c) "
         "on random training episodes",
         "configurations": [f"{v}/{a}" for v, a in CONFIGS],
         "episodes_per_configuration": args.episodes,
         "seeds": f"{SEED0}..{SEED0 + args.episodes - 1}",
+        "limit_episodes_per_configuration": args.limit_episodes,
+        "limit_curriculum": dataclasses.asdict(LIMIT_CURRICULUM) if args.limit_episodes else None,
+        "limit_seeds": f"{LIMIT_SEED0}..{LIMIT_SEED0 + args.limit_episodes - 1}" if args.limit_episodes else None,
         "best": entry(best, best_eval),
         "default_start": history[0],
         "candidates": history,

@@ -38,7 +38,10 @@ CU_RAND_C = 10
 CU_RANDOMIZE = 11  # 1: perturb the plant
 CU_P_COAST = 12
 CU_DROP_SHARE = 13
-NCU = 14
+CU_LEVEL_MIN = 14
+CU_LEVEL_MAX = 15
+CU_LEVEL_SKEW = 16
+NCU = 17
 
 
 @dataclass(frozen=True)
@@ -48,9 +51,11 @@ class Curriculum:
     Driver input: 5 % straight, 20 % ramp-steps at 200-500 deg/s, 10 % slow ramps at 10-50
     deg/s, 15 % sines 0.2-1.5 Hz, 15 % sine-with-dwell 0.5-0.9 Hz (dwell 0.25-0.75 s), 15 %
     one-period sines 0.3-1.0 Hz (lane-change-like), 20 % smooth multisines (4 components
-    0.1-1.5 Hz); amplitude 0.2 + 4.3 u^2 (u uniform) x the steering-wheel angle whose linear
-    steady state reaches mu g: median 1.3x, up to 4.5x (FMVSS 126's largest amplitude at
-    80 km/h is about 4.2x), so most episodes push past the grip limit; random sign, start
+    0.1-1.5 Hz); amplitude ``lo + (hi - lo) u^skew`` (u uniform; ``steer_level`` = (lo, hi),
+    ``steer_level_skew``; default 0.2 + 4.3 u^2) x the steering-wheel angle whose linear
+    steady state reaches mu g: by default median 1.3x, up to 4.5x (FMVSS 126's largest
+    amplitude at 80 km/h is about 4.2x), so most episodes push past the grip limit; capped at
+    540 deg at the wheel; random sign, start
     0.3-1.3 s. Speed uniform in ``speed_kmh``; with ``accel_probability`` an acceleration
     window of 1-3 s at -3..2 m/s^2; with ``coast_probability`` (and no acceleration window)
     the driver releases the throttle when the steering starts and coasts, as FMVSS 126 and
@@ -71,6 +76,10 @@ class Curriculum:
     :param coast_probability: chance that the throttle is released at the start of steering
         [-]
     :param episode_duration: episode length [s]
+    :param steer_level: (low, high) steering amplitude in multiples of the linear steer for
+        mu g [-]
+    :param steer_level_skew: exponent of the amplitude draw (1: uniform; > 1: more small
+        amplitudes) [-]
     :param randomize_mass: relative half-range of the mass [-]
     :param randomize_inertia: relative half-range of the yaw inertia [-]
     :param randomize_cg: CoG shift half-range [m]
@@ -88,9 +97,14 @@ class Curriculum:
     randomize_inertia: float = 0.15
     randomize_cg: float = 0.1
     randomize_stiffness: float = 0.2
+    steer_level: tuple[float, float] = (0.2, 4.5)
+    steer_level_skew: float = 2.0
 
     def __post_init__(self) -> None:
-        for name, (lo, hi), low, high in (("speed_kmh", self.speed_kmh, 20.0, 200.0), ("mu", self.mu, 0.1, 1.5)):
+        for name, (lo, hi), low, high in (
+            ("speed_kmh", self.speed_kmh, 20.0, 200.0), ("mu", self.mu, 0.1, 1.5),
+            ("steer_level", self.steer_level, 0.0, 10.0),
+        ):
             check_range(f"{name}[0]", lo, low, high)
             check_range(f"{name}[1]", hi, low, high)
             if hi < lo:
@@ -104,6 +118,7 @@ class Curriculum:
         check_range("randomize_inertia", self.randomize_inertia, 0.0, 0.5)
         check_range("randomize_cg", self.randomize_cg, 0.0, 0.5)
         check_range("randomize_stiffness", self.randomize_stiffness, 0.0, 0.5)
+        check_range("steer_level_skew", self.steer_level_skew, 0.1, 10.0)
 
     def to_array(self, randomize_vehicle: bool) -> np.ndarray:
         """The row :func:`sample_scenario` reads (layout ``CU_*``)."""
@@ -122,6 +137,9 @@ class Curriculum:
         c[CU_RANDOMIZE] = 1.0 if randomize_vehicle else 0.0
         c[CU_P_COAST] = self.coast_probability
         c[CU_DROP_SHARE] = self.mu_drop_share
+        c[CU_LEVEL_MIN] = self.steer_level[0]
+        c[CU_LEVEL_MAX] = self.steer_level[1]
+        c[CU_LEVEL_SKEW] = self.steer_level_skew
         return c
 
 
@@ -170,7 +188,8 @@ def sample_scenario(key: np.int64, ep: np.int64, cu: np.ndarray, pn: np.ndarray,
     d_lim = ll * (1.0 + kus * v0 * v0) * mu0 * GRAVITY / (v0 * v0)
     sw_lim = pn[L.P_RATIO] * d_lim
     uu = u(10)
-    level = 0.2 + 4.3 * uu * uu  # skewed: median 1.3, up to 4.5 (FMVSS 126's largest is ~4.2)
+    # default skew 2 on (0.2, 4.5): median 1.3, up to 4.5 (FMVSS 126's largest is ~4.2)
+    level = cu[CU_LEVEL_MIN] + (cu[CU_LEVEL_MAX] - cu[CU_LEVEL_MIN]) * uu ** cu[CU_LEVEL_SKEW]
     sign = 1.0 if u(11) < 0.5 else -1.0
     amp = sign * min(level * sw_lim, math.radians(540.0))
     t_start = 0.3 + 1.0 * u(14)

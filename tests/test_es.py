@@ -231,3 +231,38 @@ def test_cvar_fitness_averages_each_members_worst_episodes() -> None:
     np.testing.assert_allclose(member_fitness(fit, 0.01), [1.0, 0.0])  # at least one episode
     with pytest.raises(ValueError, match="cvar_fraction"):
         settings({"cvar_fraction": 0.0})
+    # mixed with the mean: 0.5 x worst quarter + 0.5 x all
+    np.testing.assert_allclose(member_fitness(fit, 0.25, 0.5), [0.5 * 1.5 + 0.5 * 4.875, 2.5])
+    with pytest.raises(ValueError, match="cvar_weight"):
+        settings({"cvar_weight": 1.5})
+
+
+def test_gated_residual_acts_only_near_the_envelope_edge(tmp_path: Path) -> None:
+    """``residual_gate: [0.3, 0.5]``: the residual is exactly 0 where the observed envelope
+    margin is >= 0.5, unscaled where it is <= 0.3, linear between; still mirror-symmetric;
+    the gate survives save and load."""
+    from agents.es import gate_for
+    from fourws_gym.spec import FOURWS_OBS
+
+    rng = np.random.default_rng(0)
+    n_obs, n_act = len(FOURWS_OBS.names), 2
+    theta = rng.standard_normal(n_params(n_obs, 8, n_act))
+    mu, sd = np.zeros(n_obs), np.ones(n_obs)
+    plain = MLPResidual(theta, 8, mu, sd, n_act)
+    gated = MLPResidual(theta, 8, mu, sd, n_act, gate_for((0.3, 0.5), n_obs))
+    obs = rng.uniform(-1.0, 1.0, (64, n_obs))
+    k = FOURWS_OBS.names.index("envelope_margin_hat")
+    obs[:, k] = np.linspace(-0.2, 1.0, 64)
+    a, g = plain.predict(obs)[0], gated.predict(obs)[0]
+    factor = np.clip((0.5 - obs[:, k]) / 0.2, 0.0, 1.0)
+    np.testing.assert_allclose(g, a * factor[:, None], rtol=1e-6, atol=1e-7)
+    assert np.all(g[obs[:, k] >= 0.5] == 0.0) and np.abs(a[obs[:, k] >= 0.5]).max() > 1e-3
+    np.testing.assert_allclose(gated.predict(mirror_observation(obs))[0], -g, atol=1e-7)
+    gated.save(tmp_path / "p")
+    np.testing.assert_array_equal(MLPResidual.load(tmp_path / "p").predict(obs)[0], g)
+    plain.save(tmp_path / "q")
+    assert MLPResidual.load(tmp_path / "q").gate is None
+    with pytest.raises(ValueError, match="residual_gate"):
+        settings({"residual_gate": [0.5, 0.3]})
+    with pytest.raises(ValueError, match="residual_gate"):
+        gate_for((0.3, 0.5), n_obs + 1)
