@@ -5,7 +5,7 @@
     python -m agents.track_benchmark --out /tmp/track --seeds 0 1 2
 
 Controllers: ``preview_4ws`` (:class:`fourws_gym.controllers.track.TrackFollower`: preview
-front steer plus the zero-sideslip, dual-critical-speed rear steer) and ``preview_fws`` (the
+front steer plus AnalyticFourWS's rear-steer law) and ``preview_fws`` (the
 same front steer, rear wheels straight), plus the agents given. Scenarios (FourWSTrack-v0's
 defaults unless noted): ``racetrack`` (one lap at 12 m/s), ``racetrack_limit`` (one lap at
 12.6 m/s, where the steady cornering reaches 0.93 g on the 17.5 m bends) and ``lane_change``
@@ -148,9 +148,10 @@ def _write_markdown(path: Path, results: dict[str, dict[str, Any]], seeds: Seque
         "Our sedan (brush tires, +-5 deg rear steer) on highway-env's racetrack (one lap, "
         "360 m along the centerline, bends down to 17.5 m radius) and on a straight two-lane "
         "road with one 4 m lane change over 40 m at 25 m/s. `preview_4ws`: preview front steer "
-        "(curvature feedforward + look-ahead correction + yaw damping) with the zero-sideslip "
-        "rear steer of the dual-critical-speed switching (counter-phase below "
-        "v_low, in-phase above v_high); `preview_fws`: the same front steer, rear wheels "
+        "(curvature feedforward + look-ahead correction + yaw damping) with AnalyticFourWS's "
+        "rear-steer law (`TrackFollower`, `rear_law=\"analytic\"`: zero-sideslip feedforward "
+        "of the route's yaw target with AnalyticFourWS's bounds and rear limits); "
+        "`preview_fws`: the same front steer, rear wheels "
         f"straight. Seeds {list(seeds)} (random start +-0.5 m / +-0.05 rad, sensor noise): "
         "time is the mean over the finished runs, max |e_y| and max |beta| the worst run, "
         "RMS e_y and the time outside S_c the mean.",

@@ -1,6 +1,8 @@
 """Tune AnalyticFourWS's gains on the *training* scenario distribution (never the eval suite).
 
-    python -m agents.tune_analytic [--episodes 256] [--rounds 2] [--out agents/results/analytic_tuning.json]
+    python -m agents.tune_analytic [--episodes 256] [--limit-episodes 0] [--rounds 2] [--out FILE.json]
+
+The committed record (AnalyticGains' defaults) is ``--episodes 1024 --limit-episodes 512``.
 
 Objective: FourWS-v0's reward (the agents' training objective) per step of the *full*
 episode, over ``--episodes`` random training episodes (scenario="random", plant randomization
@@ -8,8 +10,15 @@ on, fixed seeds 10_000.. so that candidates are compared on the same episodes): 
 that spins out earns nothing for the steps it did not drive (the per-step mean over the
 driven steps would reward an early spin), summed over the configurations the benchmark uses:
 the sedan and the 4WDEV with front overlay + rear steer, and the 4WDEV with the yaw moment
-too. Coordinate search: each gain in turn over a grid around the current best, ``--rounds``
-passes. The baseline is the safety yardstick, so the objective also weighs its two goals
+too; with ``--limit-episodes`` also the same three on a limit-handling set of the training
+curriculum (:data:`LIMIT_CURRICULUM`: steering amplitudes uniform in 2.5-4.5x the linear steer
+for mu g, coasting in half the episodes). Why the limit set: the default curriculum has ~12 %
+of its episodes above 3.5x, so tuned on it alone (``agents/results/analytic_tuning_training_only.json``)
+the objective barely saw the high-amplitude spin-outs a stability control is for (the gains
+of that tuning spun the 4WDEV in 4 of 10 FMVSS 126 runs at 270 deg, which is how the gap was
+found; candidates are still evaluated on training episodes only, never on the evaluation
+suite). Coordinate search: each gain in turn over a grid around the current best,
+``--rounds`` passes. The baseline is the safety yardstick, so the objective also weighs its two goals
 directly: a spin-out costs ``SPIN_PENALTY`` more per spun episode (the reward's own
 termination penalty, 10 once in a 600-step episode, barely moves a per-step mean) and each
 point of the share of steps outside S_c costs ``OUTSIDE_PENALTY`` / 100. (With the reward and
@@ -17,10 +26,10 @@ a spin penalty of 10 alone the search traded safety for yaw tracking: 0.9 % spin
 outside on the sedan's held-out training episodes, and spins on the benchmark's friction
 drops.) Candidates differ by ~0.01 while one spun episode in 256 moves the objective by
 0.12, so use ``--episodes`` >= 1024. A candidate replaces the current best only if its
-paired improvement (per episode index, summed over the configurations) exceeds ``--accept-z``
+paired improvement (per episode index, summed over the configurations and the sets) exceeds ``--accept-z``
 standard errors of that improvement, so that a change within the episode-to-episode noise
 does not move a gain; the default 0 accepts any improvement of the objective, the rule the
-committed record (``--episodes 1024``) was made with. The search starts from
+committed record was made with. The search starts from
 :data:`START_GAINS` (AnalyticGains' values before any tuning). The record (every candidate's objective,
 time outside S_c, spin-out rate and yaw RMSE) is written as JSON; AnalyticGains' defaults are
 set from its ``best`` entry (tests/test_controllers.py checks they agree).

@@ -231,12 +231,11 @@ def test_fmvss126_criteria_on_synthetic_yaw_histories() -> None:
 @pytest.mark.slow
 @pytest.mark.parametrize("vehicle", ["sedan", "4wdev"])
 def test_analytic_baseline_goals_over_ten_seeds(vehicle: str) -> None:
-    """AnalyticFourWS does not spin on the friction-drop cases over 10 seeds and beats the
-    first release there (less time outside S_c); on the whole suite it is never worse than
-    PassiveFWS on time outside S_c and max |beta| (ties within 2 % + 0.5 points / 0.05 deg);
-    the sedan passes the whole FMVSS 126 series with overlay + rear steer, the 4WDEV with its
-    yaw moment too. (The stricter goal "no spin-out on any case" is reported by the benchmark:
-    with overlay + rear steer only, the 4WDEV spins in some FMVSS 126 runs at 270 deg.)"""
+    """AnalyticFourWS does not spin on any case of the suite over 10 seeds (the friction-drop
+    cases included) and beats the first release on the friction drops (less time outside
+    S_c); on the whole suite it is never worse than PassiveFWS on time outside S_c and max
+    |beta| (ties within 2 % + 0.5 points / 0.05 deg); both vehicles pass the whole FMVSS 126
+    series with overlay + rear steer, and the 4WDEV with its yaw moment too."""
     seeds = range(10)
     cases = [*EVALUATION_SCENARIOS, "straight"]
     table = {}
@@ -247,16 +246,15 @@ def test_analytic_baseline_goals_over_ten_seeds(vehicle: str) -> None:
     ):
         for scen, r in evaluate(ctrl, vehicle, cases, seeds=seeds).items():
             table[(name, vehicle, scen)] = r.metrics
-    for scen in FRICTION_DROP_SCENARIOS:
+    for scen in cases:
         assert table[("AnalyticFourWS", vehicle, scen)]["n_spun"] == 0, scen
     goals = baseline_goals(vehicle, table, list(EVALUATION_SCENARIOS), FRICTION_DROP_SCENARIOS)
     for row in goals["rows"]:
         assert "PassiveFWS" not in row["detail"], row
         if row["scenario"] in FRICTION_DROP_SCENARIOS:
             assert row["better_than_v1"], row
-    if vehicle == "sedan":
-        assert evaluate_fmvss126_series(fw.AnalyticFourWS(vehicle), vehicle)["pass"]
-    else:
+    assert evaluate_fmvss126_series(fw.AnalyticFourWS(vehicle), vehicle)["pass"]
+    if vehicle == "4wdev":
         ctrl = fw.AnalyticFourWS(vehicle, "front_rear_yaw")
         assert evaluate_fmvss126_series(ctrl, vehicle, actuators="front_rear_yaw")["pass"]
 

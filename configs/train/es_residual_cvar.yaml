@@ -18,6 +18,21 @@ eval_seeds: [0, 1]
 eval_episodes: 32
 symmetric: false               # the residual is mirror-symmetric by construction
 resume_interval_s: 60
+residual_gains:                # the base these recipes were run on: AnalyticFourWS's gains of
+  k_yaw: 1.0                   # the training-only tuning (agents/results/analytic_tuning_training_only.json),
+  k_yaw_rear: 0.1              # pinned so that the command reproduces the recorded runs
+  k_yaw_rear_4ws: 0.75
+  k_beta_rate: 0.0
+  k_beta: 0.0
+  front_margin: 0.5
+  rear_margin: 1.0
+  rear_release: 0.5
+  yaw_margin: 0.7
+  ay_slack: 0.3
+  ff_nonlinear: 1.0
+  yaw_moment_bandwidth: 8.0
+  front_gate: 0.0
+  threshold: 0.05
 env_kwargs:
   vehicle: sedan
   actuators: front_rear

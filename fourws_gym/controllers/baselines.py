@@ -190,7 +190,9 @@ class DualSpeedFeedforward(_ObsController):
 @dataclass(frozen=True)
 class AnalyticGains:
     """Gains of :class:`AnalyticFourWS` (defaults tuned on the training distribution by
-    ``python -m agents.tune_analytic``; its record is agents/results/analytic_tuning.json).
+    ``python -m agents.tune_analytic --episodes 1024 --limit-episodes 512``: random training
+    episodes plus a limit-handling set of the same curriculum at large steering amplitudes;
+    its record is agents/results/analytic_tuning.json).
     :meth:`v1` gives the first release's law and gains (for comparisons).
 
     :param k_yaw: front-overlay yaw-rate feedback [rad of road-wheel angle per rad/s]
@@ -218,16 +220,16 @@ class AnalyticGains:
     :param threshold: |k| at the critical speeds of the feedforward
     """
 
-    k_yaw: float = 1.0
+    k_yaw: float = 0.7
     k_yaw_rear: float = 0.1
-    k_yaw_rear_4ws: float = 0.75
-    k_beta_rate: float = 0.0
-    k_beta: float = 0.0
+    k_yaw_rear_4ws: float = 1.5
+    k_beta_rate: float = 0.1
+    k_beta: float = 0.2
     front_margin: float = 0.5
-    rear_margin: float = 1.0
-    rear_release: float = 0.5
+    rear_margin: float = 1.2
+    rear_release: float = 0.0
     yaw_margin: float = 0.7
-    ay_slack: float = 0.3
+    ay_slack: float = 0.1
     ff_nonlinear: float = 1.0
     yaw_moment_bandwidth: float = 8.0
     front_gate: float = 0.0
