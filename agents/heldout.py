@@ -1,6 +1,6 @@
 """A trained agent against AnalyticFourWS on held-out random training episodes, paired.
 
-    python -m agents.heldout agents/pretrained/es_residual_sedan [--episodes 256] [--vehicle sedan --vehicle 4wdev]
+    python -m agents.heldout agents/pretrained/es_residual_gated_sedan [--episodes 256] [--vehicle sedan ...]
 
 The training distribution's view of an agent (the benchmark is the evaluation suite's):
 ``--episodes`` random-curriculum episodes with plant randomization (seeds 30 000 + k, never

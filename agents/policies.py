@@ -1,11 +1,11 @@
 """Load trained agents as policies with the SB3 ``predict`` interface (observation in, action
 out), including the observation normalization they were trained with.
 
-    policy = load_policy("agents/pretrained/es_residual_sedan") # a run/agent directory
+    policy = load_policy("agents/pretrained/es_residual_gated_sedan") # a run/agent directory
     policy = load_policy("runs/.../best/model.zip")           # or a model file next to its stats
     action, _ = policy.predict(obs)
 
-    agent = load_agent("agents/pretrained/es_residual_sedan") # policy + its env stack
+    agent = load_agent("agents/pretrained/es_residual_gated_sedan") # policy + its env stack
     env = agent.make_env(64, vehicle="4wdev", scenario="fmvss126_swd")  # wrappers as trained
     rollout(agent.policy, env, seed=0)
 

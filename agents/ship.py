@@ -1,6 +1,6 @@
 """Copy a finished training run into ``agents/pretrained/<name>/`` with its record.
 
-    python -m agents.ship runs/FourWS-v0__es__0__<time> --name es_residual_sedan \
+    python -m agents.ship runs/FourWS-v0__es__0__<time> --name es_residual_gated_sedan \
         [--which final] [--also runs/FourWS-v0__es__1__<time>]
 
 Copies the policy (``final/`` or ``best/``: ``policy.npz``, or ``model.zip`` with
