@@ -15,7 +15,10 @@ trap 'rm -rf "$WORK"' EXIT
 echo "== wheel_smoke.sh: building wheel and sdist into $WORK/dist"
 .venv/bin/python -m build --wheel --sdist --outdir "$WORK/dist" . > "$WORK/build.log" 2>&1 || { cat "$WORK/build.log"; exit 1; }
 ls "$WORK/dist"
-unzip -l "$WORK"/dist/*.whl | grep -q "fourws_gym/presets/vehicles/sedan.yaml" || { echo "wheel lacks the presets"; exit 1; }
+# the listing goes to a file first: `unzip -l | grep -q` under pipefail fails at random when grep
+# exits on the match before unzip has written the rest (SIGPIPE)
+unzip -l "$WORK"/dist/*.whl > "$WORK/wheel.txt"
+grep -q "fourws_gym/presets/vehicles/sedan.yaml" "$WORK/wheel.txt" || { echo "wheel lacks the presets"; exit 1; }
 
 "$PYTHON" -m venv "$WORK/venv"
 mkdir -p "$WORK/elsewhere"
