@@ -1,4 +1,4 @@
-# The shipped agent's recipe: evolution strategies (OpenAI-ES, antithetic pairs, common random
+# es_residual_sedan's recipe (shipped until es_residual_gated_sedan replaced it): evolution strategies (OpenAI-ES, antithetic pairs, common random
 # numbers) for a mirror-symmetric 16-unit tanh residual on AnalyticFourWS (agents/es.py);
 # fitness = reward per step - 2 x the share of steps outside S_c.
 # Task as ppo.yaml: FourWS-v0 (sedan, front overlay + rear steer, random curriculum with plant

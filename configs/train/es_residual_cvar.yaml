@@ -1,4 +1,4 @@
-# The risk-averse recipe: evolution strategies (OpenAI-ES, antithetic pairs, common random
+# The risk-averse recipe (es_residual_cvar_sedan's): evolution strategies (OpenAI-ES, antithetic pairs, common random
 # numbers) for a mirror-symmetric 16-unit tanh residual on AnalyticFourWS (agents/es.py), with
 # a quarter of es_residual.yaml's authority (residual_scale 0.25); fitness per episode = reward
 # per step - 2 x the share of steps outside S_c - 1 per spin-out, and each ES member is scored on

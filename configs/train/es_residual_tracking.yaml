@@ -1,4 +1,4 @@
-# A second shipped recipe: evolution strategies (OpenAI-ES, antithetic pairs, common random
+# The tracking-weighted recipe (shipped for a while; not now): evolution strategies (OpenAI-ES, antithetic pairs, common random
 # numbers) for a mirror-symmetric 16-unit tanh residual on AnalyticFourWS (agents/es.py);
 # fitness = reward per step - 0.5 x the share of steps outside S_c: the tracking-weighted variant
 # (more yaw tracking and reward, more time outside S_c than es_residual.yaml; agents/results/recipes.md).
