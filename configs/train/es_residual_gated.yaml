@@ -1,4 +1,4 @@
-# The gated risk-averse recipe: es_residual_cvar.yaml (OpenAI-ES, a mirror-symmetric 16-unit
+# The gated risk-averse recipe (es_residual_gated_sedan's): es_residual_cvar.yaml (OpenAI-ES, a mirror-symmetric 16-unit
 # tanh residual x 0.25 on AnalyticFourWS; fitness per episode = reward per step - 2 x the share
 # of steps outside S_c - 1 per spin-out, each member scored on its worst quarter of the
 # generation's episodes) with the residual gated by the observed envelope margin
