@@ -87,7 +87,8 @@ def _metrics(policy: Any, vehicle: str, scenario: str, seed: int, n: int) -> tup
 
 def search(vehicle: str, scenario: str, seed: int = 0, population: int = 128, elite: int = 16,
            generations: int = 40, knot_s: float = 0.1, yaw_ratio: float | None = None,
-           rng_seed: int = 0, after_friction_change: bool = True) -> dict[str, Any]:
+           rng_seed: int = 0, after_friction_change: bool = True, init_std: float = 0.3,
+           smoothing: float = 1.0) -> dict[str, Any]:
     """Cross-entropy search of an open-loop correction to AnalyticFourWS's recorded actions.
 
     :param vehicle: preset name
@@ -101,7 +102,14 @@ def search(vehicle: str, scenario: str, seed: int = 0, population: int = 128, el
     :param rng_seed: seed of the search
     :param after_friction_change: on a maneuver with a friction change, the correction is zero
         before it (no controller can see a friction change coming); otherwise from the start
-    :return: baseline and best metrics and the search's history
+    :param init_std: the correction's initial standard deviation [action units]; 1.0 or more
+        lets the first generations reach any action sequence, not only ones near the baseline's
+    :param smoothing: share of each generation's elite statistics in the new sampling mean and
+        std (1: plain CEM, which collapses within ~25 generations; below 1 the std shrinks
+        slower and the search explores longer)
+    :return: baseline and best metrics, the search's history, the best correction at the knots
+        (``knot_t_s``, ``best_correction`` (knots, actions) before the clip) and the baseline's
+        actions sampled at the knot spacing
     """
     from fourws_gym.controllers import AnalyticFourWS
     from fourws_gym.params import load_vehicle
@@ -138,8 +146,9 @@ def search(vehicle: str, scenario: str, seed: int = 0, population: int = 128, el
 
     rng = np.random.default_rng(rng_seed)
     mean = np.zeros((knots, n_act))
-    std = np.full((knots, n_act), 0.3)
+    std = np.full((knots, n_act), init_std)
     best, best_cost, history = base, cost(base), []
+    best_delta = np.zeros((knots, n_act))
     for _ in range(generations):
         deltas = mean + std * rng.standard_normal((population, knots, n_act))
         deltas[0] = mean  # the current mean is always a candidate
@@ -147,13 +156,17 @@ def search(vehicle: str, scenario: str, seed: int = 0, population: int = 128, el
         costs = np.array([cost(m) for m in ms])
         order = np.argsort(costs, kind="stable")
         top = deltas[order[:elite]]
-        mean, std = top.mean(axis=0), np.maximum(top.std(axis=0), 0.02)
+        mean = smoothing * top.mean(axis=0) + (1.0 - smoothing) * mean
+        std = np.maximum(smoothing * top.std(axis=0) + (1.0 - smoothing) * std, 0.02)
         k = int(order[0])
         if costs[k] < best_cost and ok(ms[k]):
-            best, best_cost = ms[k], float(costs[k])
+            best, best_cost, best_delta = ms[k], float(costs[k]), deltas[k].copy()
         history.append(float(best.time_outside))
     return {"vehicle": vehicle, "scenario": scenario, "seed": seed, "baseline": base.as_dict(),
-            "best": best.as_dict(), "history": history, "yaw_ratio": yaw_ratio, "correction_from_s": t_free}
+            "best": best.as_dict(), "history": history, "yaw_ratio": yaw_ratio, "correction_from_s": t_free,
+            "init_std": init_std, "rng_seed": rng_seed, "smoothing": smoothing,
+            "knot_t_s": t_knots.tolist(), "best_correction": best_delta.tolist(),
+            "baseline_actions": base_actions[:: max(1, int(round(knot_s / dt)))].tolist()}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -164,6 +177,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--generations", type=int, default=40)
     ap.add_argument("--population", type=int, default=128)
     ap.add_argument("--knot-s", type=float, default=0.1)
+    ap.add_argument("--init-std", type=float, default=0.3,
+                    help="initial std of the correction [action units]; 1 or more searches globally")
+    ap.add_argument("--smoothing", type=float, default=1.0,
+                    help="share of each generation's elite in the new mean and std (1: plain CEM)")
+    ap.add_argument("--search-seed", type=int, default=0, help="seed of the search's sampling")
     ap.add_argument("--yaw-ratio", type=float, default=1.1, help="the tracking search's yaw RMSE bound")
     ap.add_argument("--out", type=Path, default=Path("runs/headroom"))
     args = ap.parse_args(argv)
@@ -175,6 +193,8 @@ def main(argv: list[str] | None = None) -> int:
         check_int("--population", args.population, 4, 100_000)
         check_range("--knot-s", args.knot_s, 0.01, 10.0)
         check_range("--yaw-ratio", args.yaw_ratio, 1.0, 100.0)
+        check_range("--init-std", args.init_std, 0.01, 10.0)
+        check_range("--smoothing", args.smoothing, 0.01, 1.0)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -186,7 +206,8 @@ def main(argv: list[str] | None = None) -> int:
         for sc in cases:
             for ratio in (None, args.yaw_ratio):
                 r = search(veh, sc, args.seed, args.population, max(2, args.population // 8), args.generations,
-                           args.knot_s, ratio)
+                           args.knot_s, ratio, rng_seed=args.search_seed, init_std=args.init_std,
+                           smoothing=args.smoothing)
                 results.append(r)
                 print(f"{veh} {sc} {'tracking' if ratio else 'outside only'}: baseline "
                       f"{100 * r['baseline']['time_outside']:.1f} % -> {100 * r['best']['time_outside']:.1f} %",
@@ -198,7 +219,8 @@ def main(argv: list[str] | None = None) -> int:
         "",
         f"`python -m agents.headroom {' '.join(argv if argv is not None else sys.argv[1:])}` in "
         f"{time.time() - t0:.0f} s; noise seed {args.seed}, {args.generations} generations of "
-        f"{args.population}, knots every {args.knot_s} s. An upper bound on the least time outside S_c "
+        f"{args.population}, knots every {args.knot_s} s, initial std {args.init_std:g}, smoothing "
+        f"{args.smoothing:g}, search seed {args.search_seed}. An upper bound on the least time outside S_c "
         "that foresight of the maneuver reaches with the front overlay and rear steer.",
         "",
         "| vehicle | case | AnalyticFourWS | goal limit | outside only | with yaw RMSE <= "

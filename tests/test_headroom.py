@@ -25,3 +25,15 @@ def test_search_finds_less_time_outside_on_a_friction_drop() -> None:
     assert r["baseline"]["time_outside"] > 0.03
     assert r["best"]["time_outside"] < 0.8 * r["baseline"]["time_outside"]
     assert not r["best"]["spin_out"]
+    # the correction it reports starts at the drop and is not zero
+    t, d = np.array(r["knot_t_s"]), np.array(r["best_correction"])
+    assert d.shape == (len(t), 2) and t[0] == r["correction_from_s"] > 0 and np.abs(d).max() > 0.0
+
+
+def test_cli_rejects_an_initial_std_out_of_range(capsys) -> None:  # type: ignore[no-untyped-def]
+    """A bad --init-std is a clear error naming the flag, before any search runs."""
+    from agents.headroom import main
+
+    assert main(["--init-std", "0", "--generations", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "--init-std" in err and "0" in err
