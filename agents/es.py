@@ -52,7 +52,7 @@ from typing import Any
 import numpy as np
 
 from fourws_gym.config import check_int, check_range, from_dict
-from fourws_gym.mirror import OBS_MIRROR
+from fourws_gym.mirror import mirror_observation
 
 TRAIN_SEED = 5_000_000
 STATS_SEED = 9_000_000
@@ -89,6 +89,12 @@ class ESSettings:
         margin m (``envelope_margin_hat``, 1 - the largest estimated utilization): off far
         inside S_c (m >= margin_off), whole near its edge (m <= margin_full); None: no gate.
         Even in the mirror, so the residual stays mirror-symmetric
+    :param innovation_gate: (innovation_off, innovation_full) [m/s^2], with ``residual_gate``:
+        the gate also opens on the ECU's low-passed a_y innovation nu (``ay_innovation``),
+        gate = max(margin gate, clip((abs(nu) - innovation_off) / (innovation_full -
+        innovation_off), 0, 1)), so that right after a friction drop, while the friction
+        estimate still lags and the observed margin even grows (the EKF explains the lost grip
+        by a wrong sideslip), the residual acts; None: the margin gate alone
     """
 
     hidden: int = 16
@@ -106,14 +112,15 @@ class ESSettings:
     ignore_observations: tuple[str, ...] = ()
     cvar_weight: float = 1.0
     residual_gate: tuple[float, float] | None = None
+    innovation_gate: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
-        from fourws_gym.spec import FOURWS_OBS
+        from fourws_gym.spec import FOURWS_OBS_INNOVATION
 
         for name in self.ignore_observations:
-            if name not in FOURWS_OBS.names:
+            if name not in FOURWS_OBS_INNOVATION.names:
                 raise ValueError(
-                    f"ignore_observations: {name!r} is not an observation; valid: {list(FOURWS_OBS.names)}"
+                    f"ignore_observations: {name!r} is not an observation; valid: {list(FOURWS_OBS_INNOVATION.names)}"
                 )
         check_int("hidden", self.hidden, 0, 1024)
         check_int("pairs", self.pairs, 1, 4096)
@@ -139,6 +146,20 @@ class ESSettings:
                 raise ValueError(
                     f"residual_gate={tuple(self.residual_gate)!r} must be (margin_full, margin_off) "
                     "with margin_full < margin_off"
+                )
+        if self.innovation_gate is not None:
+            if self.residual_gate is None:
+                raise ValueError("innovation_gate needs residual_gate (it widens the margin gate)")
+            if len(self.innovation_gate) != 2:
+                raise ValueError(
+                    f"innovation_gate={self.innovation_gate!r} must be (innovation_off, innovation_full) [m/s^2]"
+                )
+            check_range("innovation_gate[0]", self.innovation_gate[0], 0.0, 10.0)
+            check_range("innovation_gate[1]", self.innovation_gate[1], 0.0, 10.0)
+            if not self.innovation_gate[0] < self.innovation_gate[1]:
+                raise ValueError(
+                    f"innovation_gate={tuple(self.innovation_gate)!r} must be (innovation_off, "
+                    "innovation_full) with innovation_off < innovation_full"
                 )
 
     @property
@@ -191,29 +212,46 @@ def _forward(p: dict[str, np.ndarray], x: np.ndarray) -> np.ndarray:
     return np.tanh(np.einsum("peh,pah->pea", h, p["W2"]) + p["b2"][:, None, :])
 
 
-Gate = tuple[int, float, float]  # (observation index of the envelope margin, margin_full, margin_off)
+Gate = tuple[float, ...]
+"""(index of ``envelope_margin_hat``, margin_full, margin_off), optionally followed by (index of
+``ay_innovation``, innovation_off, innovation_full [m/s^2])."""
 
 
-def gate_for(residual_gate: tuple[float, float] | None, n_obs: int) -> Gate | None:
-    """The gate of :attr:`ESSettings.residual_gate` on FourWS-v0's observation layout."""
+def gate_for(
+    residual_gate: tuple[float, float] | None, n_obs: int, innovation_gate: tuple[float, float] | None = None
+) -> Gate | None:
+    """The gate of :attr:`ESSettings.residual_gate` (and :attr:`ESSettings.innovation_gate`)
+    on FourWS-v0's observation layout."""
     if residual_gate is None:
         return None
-    from fourws_gym.spec import FOURWS_OBS
+    from fourws_gym.spec import FOURWS_OBS, FOURWS_OBS_INNOVATION
 
-    if n_obs != len(FOURWS_OBS.names):
+    if n_obs not in (len(FOURWS_OBS), len(FOURWS_OBS_INNOVATION)):
         raise ValueError(
-            f"algo_kwargs.residual_gate needs FourWS-v0's {len(FOURWS_OBS.names)} observations; "
-            f"the env stack gives {n_obs}"
+            f"algo_kwargs.residual_gate needs FourWS-v0's {len(FOURWS_OBS)} observations "
+            f"({len(FOURWS_OBS_INNOVATION)} with observe_innovation); the env stack gives {n_obs}"
         )
-    return FOURWS_OBS.names.index("envelope_margin_hat"), float(residual_gate[0]), float(residual_gate[1])
+    gate: Gate = (FOURWS_OBS.index("envelope_margin_hat"), float(residual_gate[0]), float(residual_gate[1]))
+    if innovation_gate is not None:
+        if n_obs != len(FOURWS_OBS_INNOVATION):
+            raise ValueError(
+                "algo_kwargs.innovation_gate needs the a_y innovation in the observation: set "
+                "env_kwargs observe_innovation: true"
+            )
+        gate += (FOURWS_OBS_INNOVATION.index("ay_innovation"), float(innovation_gate[0]), float(innovation_gate[1]))
+    return gate
 
 
 def gate_factor(obs: np.ndarray, gate: Gate | None) -> np.ndarray | float:
     """The residual's gate (..., 1) in [0, 1] on raw observations (1 when there is no gate)."""
     if gate is None:
         return 1.0
-    i, full, off = gate
-    return np.clip((off - obs[..., i : i + 1]) / (off - full), 0.0, 1.0)
+    i, full, off = int(gate[0]), gate[1], gate[2]
+    g = np.clip((off - obs[..., i : i + 1]) / (off - full), 0.0, 1.0)
+    if len(gate) == 6:
+        j, n_off, n_full = int(gate[3]), gate[4], gate[5]
+        g = np.maximum(g, np.clip((np.abs(obs[..., j : j + 1]) - n_off) / (n_full - n_off), 0.0, 1.0))
+    return g
 
 
 def population_residual(
@@ -231,7 +269,7 @@ def population_residual(
     """
     p = unpack(thetas, obs.shape[-1], hidden, n_act)
     x = np.clip((obs - mu) / sd, -10.0, 10.0)
-    return 0.5 * (_forward(p, x) - _forward(p, x * OBS_MIRROR)) * gate_factor(obs, gate)
+    return 0.5 * (_forward(p, x) - _forward(p, mirror_observation(x))) * gate_factor(obs, gate)
 
 
 class MLPResidual:
@@ -251,7 +289,9 @@ class MLPResidual:
         self, theta: np.ndarray, hidden: int, mu: np.ndarray, sd: np.ndarray, n_act: int, gate: Gate | None = None
     ) -> None:
         self.theta = np.asarray(theta, dtype=np.float64)
-        self.gate: Gate | None = None if gate is None else (int(gate[0]), float(gate[1]), float(gate[2]))
+        if gate is not None and len(gate) not in (3, 6):
+            raise ValueError(f"gate={gate!r} must have 3 entries (margin) or 6 (margin and innovation)")
+        self.gate: Gate | None = None if gate is None else tuple(float(g) for g in gate)
         self.hidden, self.n_act = int(hidden), int(n_act)
         self.mu, self.sd = np.asarray(mu, dtype=np.float64), np.asarray(sd, dtype=np.float64)
         if self.theta.shape != (n_params(len(self.mu), self.hidden, self.n_act),):
@@ -266,6 +306,11 @@ class MLPResidual:
         o = np.asarray(observation, dtype=np.float64)
         single = o.ndim == 1
         o2 = o[None] if single else o
+        if o2.shape[-1] != len(self.mu):
+            raise ValueError(
+                f"observation has {o2.shape[-1]} components; this policy was trained on {len(self.mu)} "
+                "(FourWS-v0: 16, 17 with env_kwargs observe_innovation: true)"
+            )
         res = population_residual(self.theta[None], o2[None], self.mu, self.sd, self.hidden, self.n_act, self.gate)[0]
         a = res.astype(np.float32)
         return (a[0] if single else a), state
@@ -289,7 +334,7 @@ class MLPResidual:
             raise ValueError(f"{path} does not exist")
         z = np.load(path)
         g = z["gate"] if "gate" in z.files else np.zeros(0)  # policies saved before the gate have none
-        gate = None if g.size == 0 else (int(g[0]), float(g[1]), float(g[2]))
+        gate = None if g.size == 0 else tuple(float(v) for v in g)
         return cls(z["theta"], int(z["hidden"]), z["mu"], z["sd"], int(z["n_act"]), gate)
 
 
@@ -313,7 +358,7 @@ def observation_stats(cfg: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
         log.append(obs[~done].astype(np.float64))
     env.close()
     o = np.concatenate(log)
-    o = np.concatenate([o, o * OBS_MIRROR])
+    o = np.concatenate([o, mirror_observation(o)])
     return o.mean(axis=0), o.std(axis=0) + 1.0e-3
 
 
@@ -441,20 +486,19 @@ def train_es(cfg: Any, run: Path, resume: bool = False, progress_bar: bool = Tru
         rng = np.random.default_rng(cfg.seed)
         mu, sd = observation_stats(cfg, s.stats_episodes)
         if s.ignore_observations:
-            from fourws_gym.spec import FOURWS_OBS
+            from fourws_gym.spec import fourws_observation_spec
 
-            if len(mu) != len(FOURWS_OBS.names):
-                raise ValueError(
-                    f"algo_kwargs.ignore_observations needs FourWS-v0's {len(FOURWS_OBS.names)} observations; "
-                    f"the env stack gives {len(mu)}"
-                )
+            try:
+                spec = fourws_observation_spec(len(mu))
+            except ValueError as exc:
+                raise ValueError(f"algo_kwargs.ignore_observations: {exc} from the env stack") from exc
             for name in s.ignore_observations:
-                sd[FOURWS_OBS.names.index(name)] = np.inf
+                sd[spec.index(name)] = np.inf
         theta = init_theta(rng, len(mu), s.hidden, n_act)
         m, v = np.zeros_like(theta), np.zeros_like(theta)
         gen, num_timesteps, next_eval = 0, 0, 0
         best = {"score": None}
-    gate = gate_for(s.residual_gate, len(mu))
+    gate = gate_for(s.residual_gate, len(mu), s.innovation_gate)
     writer = SummaryWriter(str(run / "tb" / "es"))
     bar = tqdm(total=cfg.total_timesteps, initial=min(num_timesteps, cfg.total_timesteps), unit="step",
                unit_scale=True, disable=not progress_bar, desc="ES")

@@ -72,6 +72,7 @@ def physics_rate(n: int, repeats: int, min_time: float) -> float:
     P = np.repeat(ekf.P0[None], n, 0)
     u = np.zeros((n, 4))
     z = np.zeros((n, 2))
+    innovation = np.zeros(n)
     steps = max(1, 20_000 // n)
 
     def run() -> int:
@@ -79,7 +80,7 @@ def physics_rate(n: int, repeats: int, min_time: float) -> float:
             step_batch(x, act, cmd, dfd, vt, ap, mu, p, 0.01, 1, out)
             z[:, 0] = out[:, L.O_AY]
             z[:, 1] = x[:, L.X_R]
-            ekf_batch(xh, P, u, u, z, mu, p, q, rr, 0.01)
+            ekf_batch(xh, P, u, u, z, mu, p, q, rr, 0.01, innovation)
         return steps * n
 
     return _median_rate(run, repeats, min_time)

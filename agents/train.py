@@ -190,13 +190,14 @@ def _check_env(cfg: TrainConfig, where: str) -> None:
         what = "env_kwargs" if not (cfg.reward or cfg.wrappers) else "env_kwargs/reward/wrappers"
         raise ValueError(f"{where}: {what}: {exc}") from exc
     if cfg.symmetric:
-        from fourws_gym.spec import FOURWS_OBS
+        from fourws_gym.spec import FOURWS_OBS, FOURWS_OBS_INNOVATION
 
         shape = env.single_observation_space.shape
-        if shape != (len(FOURWS_OBS),):
+        if shape not in ((len(FOURWS_OBS),), (len(FOURWS_OBS_INNOVATION),)):
             raise ValueError(
-                f"{where}: symmetric: true needs FourWS-v0's observation of {len(FOURWS_OBS)} components; "
-                f"the wrappers make it {shape}: set symmetric: false"
+                f"{where}: symmetric: true needs FourWS-v0's observation of {len(FOURWS_OBS)} components "
+                f"({len(FOURWS_OBS_INNOVATION)} with observe_innovation); the wrappers make it {shape}: "
+                "set symmetric: false"
             )
     env.close()
 

@@ -14,17 +14,20 @@ from typing import Any
 
 import numpy as np
 
-from fourws_gym.spec import FOURWS_OBS
+from fourws_gym.spec import FOURWS_OBS, FOURWS_OBS_INNOVATION
 
 OBS_MIRROR = FOURWS_OBS.mirror_signs  # -1: flips under the mirror, +1: kept
+OBS_MIRROR_INNOVATION = FOURWS_OBS_INNOVATION.mirror_signs  # the same with observe_innovation=True
 
 __all__ = ["MirrorSymmetricPolicy", "mirror_action", "mirror_observation"]
 
 
 def mirror_observation(obs: np.ndarray) -> np.ndarray:
-    """The mirror image of FourWS-v0 observations, shape (..., 16)."""
+    """The mirror image of FourWS-v0 observations, shape (..., 16), or (..., 17) with
+    ``observe_innovation=True``."""
     obs = np.asarray(obs)
-    return (obs * OBS_MIRROR.astype(obs.dtype)).astype(obs.dtype, copy=False)
+    signs = OBS_MIRROR_INNOVATION if obs.shape[-1:] == (len(OBS_MIRROR_INNOVATION),) else OBS_MIRROR
+    return (obs * signs.astype(obs.dtype)).astype(obs.dtype, copy=False)
 
 
 def mirror_action(action: np.ndarray) -> np.ndarray:

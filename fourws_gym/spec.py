@@ -28,6 +28,7 @@ __all__ = [
     "ACTION_NAMES",
     "ACTUATOR_MODES",
     "FOURWS_OBS",
+    "FOURWS_OBS_INNOVATION",
     "INFO_BOOL",
     "INFO_NAMES",
     "MU_OBSERVATION_MODES",
@@ -36,6 +37,7 @@ __all__ = [
     "ObservationSpec",
     "action_limits",
     "decode_observation",
+    "fourws_observation_spec",
 ]
 
 OBS_LIMIT = 5.0  # every normalized observation component is clipped to +-OBS_LIMIT
@@ -46,6 +48,7 @@ YAW_RATE_SCALE = 1.0  # [rad/s]
 SPEED_SCALE = 40.0  # [m/s]
 ACCEL_SCALE = 10.0  # [m/s^2]
 DELTA_SCALE = 0.15  # [rad]
+INNOVATION_SCALE = 1.0  # [m/s^2]
 
 # actuator modes: which actuators (physics.layout A_* indices) the agent commands
 ACTUATOR_MODES: dict[str, tuple[int, ...]] = {
@@ -116,9 +119,29 @@ _FOURWS_ROWS: tuple[tuple[str, float | None, str, float, str], ...] = (
     ("mu_observed", 1.0, "-", 1, "friction value the controller is given"),
     ("ax_measured", ACCEL_SCALE, "m/s^2", 1, "measured longitudinal acceleration, / 10 m/s^2"),
 )
+_INNOVATION_ROW = (
+    "ay_innovation", INNOVATION_SCALE, "m/s^2", -1.0,
+    "EKF a_y innovation (measured - predicted), low-passed over 0.1 s, / 1 m/s^2",
+)
 
 FOURWS_OBS = ObservationSpec(*(tuple(col) for col in zip(*_FOURWS_ROWS)))
 """FourWS-v0's observation (16 components)."""
+
+FOURWS_OBS_INNOVATION = ObservationSpec(*(tuple(col) for col in zip(*_FOURWS_ROWS, _INNOVATION_ROW)))
+"""FourWS-v0's observation with ``observe_innovation=True`` (17 components: :data:`FOURWS_OBS`,
+then the ECU's low-passed a_y innovation)."""
+
+
+def fourws_observation_spec(width: int) -> ObservationSpec:
+    """The spec of a FourWS-v0 observation of ``width`` components: :data:`FOURWS_OBS` (16) or
+    :data:`FOURWS_OBS_INNOVATION` (17, ``observe_innovation=True``)."""
+    for spec in (FOURWS_OBS, FOURWS_OBS_INNOVATION):
+        if width == len(spec):
+            return spec
+    raise ValueError(
+        f"a FourWS-v0 observation has {len(FOURWS_OBS)} components ({len(FOURWS_OBS_INNOVATION)} with "
+        f"observe_innovation=True), got {width}"
+    )
 
 # the columns of FourWS-v0's info row (vector env: one array per name); FourWSTrack-v0
 # appends its own
@@ -130,7 +153,7 @@ INFO_NAMES = (
     "Fzf", "Fzr", "envelope_margin_hat", "alpha_f_sat", "alpha_r_sat", "yaw_rate_max",
     "yaw_rate_ref_linear", "ay_measured", "yaw_rate_measured", "ax_measured",
     "front_utilization_hat", "rear_utilization_hat", "yaw_utilization_hat", "beta_observed",
-    "yaw_rate_observed", "vx_observed", "ax",
+    "yaw_rate_observed", "vx_observed", "ax", "ay_innovation_raw", "ay_innovation",
 )
 INFO_BOOL = ("inside_envelope",)
 
@@ -143,21 +166,26 @@ def action_limits(vehicle: Any) -> np.ndarray:
 
 
 def decode_observation(obs: np.ndarray, vehicle: Any) -> dict[str, np.ndarray]:
-    """FourWS-v0 observations (..., 16) in SI units, by component name.
+    """FourWS-v0 observations (..., 16) or (..., 17) (``observe_innovation=True``) in SI
+    units, by component name.
 
     :param obs: normalized observation(s)
     :param vehicle: the nominal :class:`~fourws_gym.params.VehicleParams` (actuator limits)
     :return: name -> array of shape ``obs.shape[:-1]``
     """
     o = np.asarray(obs, dtype=np.float64)
-    if o.shape[-1:] != (len(FOURWS_OBS),):
-        raise ValueError(f"observation has shape {o.shape}, expected (..., {len(FOURWS_OBS)})")
+    if o.ndim == 0 or o.shape[-1] not in (len(FOURWS_OBS), len(FOURWS_OBS_INNOVATION)):
+        raise ValueError(
+            f"observation has shape {o.shape}, expected (..., {len(FOURWS_OBS)}) or (..., "
+            f"{len(FOURWS_OBS_INNOVATION)}) (observe_innovation=True)"
+        )
+    spec = fourws_observation_spec(o.shape[-1])
     if not np.all(np.isfinite(o)):
         raise ValueError("observation contains NaN or inf")
     lim = action_limits(vehicle)
     scale_of = {"delta_r": lim[L.A_REAR], "front_overlay": lim[L.A_OVERLAY], "yaw_moment": lim[L.A_MZ]}
     out = {}
-    for j, (name, scale) in enumerate(zip(FOURWS_OBS.names, FOURWS_OBS.scales)):
+    for j, (name, scale) in enumerate(zip(spec.names, spec.scales)):
         s = scale_of[name] if scale is None else scale
         out[name] = o[..., j] * s
     return out

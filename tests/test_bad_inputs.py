@@ -30,6 +30,11 @@ def _vector_reset(seed: Any, n: int = 2) -> None:
 
 CASES: list[tuple[str, Callable[[], Any], str]] = [
     (
+        "observe_innovation=1",
+        lambda: fw.FourWSVectorEnv(2, observe_innovation=1),
+        r"observe_innovation=1 must be True or False",
+    ),
+    (
         "observe_true_state='no'",
         lambda: fw.FourWSEnv(observe_true_state="no"),
         r"observe_true_state='no' must be True or False",

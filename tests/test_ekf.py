@@ -71,17 +71,20 @@ def sine_run(
 
 
 def run_package_ekf(
-    run: dict[str, np.ndarray], veh: VehicleParams, mu: float, ekf: EKFParams
+    run: dict[str, np.ndarray], veh: VehicleParams, mu: float, ekf: EKFParams, innovations: list[float] | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """Filter as the env kernel does: predict with the previous step's inputs, update with
-    the inputs that produced the measurement (start at theta = 1)."""
+    the inputs that produced the measurement (start at theta = 1); the a_y innovations are
+    appended to ``innovations`` if given."""
     xh = np.array([[0.0, 0.0, float(run["v0"]), 1.0]])
     P = ekf.P0[None]
     u_prev = np.array([[0.0, 0.0, 0.0, 0.0]])
     xs, Ps = [], []
     for k in range(len(run["z"])):
         u_now = run["u"][k][None]
-        xh, P = ekf_step(xh, P, u_prev, u_now, run["z"][k][None], mu, veh, ekf.Q, ekf.R, DT)
+        xh, P, nu = ekf_step(xh, P, u_prev, u_now, run["z"][k][None], mu, veh, ekf.Q, ekf.R, DT, return_innovation=True)
+        if innovations is not None:
+            innovations.append(float(nu[0]))
         u_prev = u_now
         xs.append(xh[0].copy())
         Ps.append(P[0].copy())
@@ -133,11 +136,13 @@ class ModelEKF(ExtendedKalmanFilter):
 
 
 def filterpy_run(
-    run: dict[str, np.ndarray], veh: VehicleParams, mu: float, ekf: EKFParams, dim: int
+    run: dict[str, np.ndarray], veh: VehicleParams, mu: float, ekf: EKFParams, dim: int,
+    innovations: list[float] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """filterpy's EKF (Joseph-form update) on the package's model: ``dim`` = 4 states, or 3
     (the fixed-stiffness filter: the model's (beta, r, v_x) block at theta = 1). Returns the
-    estimates, covariances and the largest axle utilization seen at each update."""
+    estimates, covariances and the largest axle utilization seen at each update; filterpy's
+    residual of a_y (``kf.y[0]``) is appended to ``innovations`` if given."""
     kf = ModelEKF(dim_x=dim, dim_z=2)
     kf.x = np.array([0.0, 0.0, float(run["v0"]), 1.0])[:dim]
     kf.P = ekf.P0[:dim, :dim].copy()
@@ -164,6 +169,8 @@ def filterpy_run(
             return model(x, u)["h"][0]
 
         kf.update(run["z"][k], hjac, hx)
+        if innovations is not None:
+            innovations.append(float(kf.y[0]))
         u_prev = u_now
         xs.append(kf.x.copy())
         Ps.append(kf.P.copy())
@@ -178,8 +185,12 @@ def test_ekf_equals_filterpy(sedan: VehicleParams) -> None:
     mu = 0.8
     ekf = EKFParams()
     run = sine_run(sedan, 80.0, 0.6, 70.0, mu, seconds=4.0, seed=11)
-    xs, Ps = run_package_ekf(run, sedan, mu, ekf)
-    fx, fP, util = filterpy_run(run, sedan, mu, ekf, 4)
+    nu: list[float] = []
+    fnu: list[float] = []
+    xs, Ps = run_package_ekf(run, sedan, mu, ekf, nu)
+    fx, fP, util = filterpy_run(run, sedan, mu, ekf, 4, fnu)
+    # the a_y innovation (the ``ay_innovation`` observation's input) is filterpy's residual y
+    assert np.abs(np.array(nu) - np.array(fnu)).max() < 1e-9 and np.std(nu) > 0.01
     dx = np.abs(fx - xs).max(axis=0)
     dp = max(float(np.abs(fP[k] - Ps[k]).max() / np.abs(fP[k]).max()) for k in range(len(fP)))
     assert dx[0] < 1e-9 and dx[1] < 1e-9  # beta [rad], r [rad/s]

@@ -57,7 +57,7 @@ def test_make_without_importing_the_package() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
-    assert "(16,)" in out.stdout
+    assert f"({len(FOURWS_OBS)},)" in out.stdout
 
 
 def test_registered_ids_and_make_vec_returns_native_vector_env() -> None:
@@ -116,16 +116,16 @@ def test_same_seed_same_actions_identical_trajectories() -> None:
     assert r42 != r43
 
 
-@pytest.mark.parametrize("scenario", ["random", "fmvss126_swd"])
-def test_vector_env_equals_single_envs_seeded_s_plus_i(scenario: str) -> None:
+@pytest.mark.parametrize(("scenario", "innovation"), [("random", False), ("fmvss126_swd", False), ("random", True)])
+def test_vector_env_equals_single_envs_seeded_s_plus_i(scenario: str, innovation: bool) -> None:
     """Sub-env i of the vector env seeded s follows the single env seeded s + i, across
-    autoresets (NEXT_STEP), to 1e-9."""
+    autoresets (NEXT_STEP), to 1e-9 (also with the innovation observation)."""
     n, s, steps = 4, 7, 900
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, (steps, n, 2)).astype(np.float32)
     venv = gym.make_vec(
         "FourWS-v0", num_envs=n, vectorization_mode="vector_entry_point", scenario=scenario,
-        curriculum={"episode_duration": 3.0},
+        curriculum={"episode_duration": 3.0}, observe_innovation=innovation,
     )
     vobs, _ = venv.reset(seed=s)
     v_hist = [vobs.copy()]
@@ -138,7 +138,9 @@ def test_vector_env_equals_single_envs_seeded_s_plus_i(scenario: str) -> None:
         v_done.append(vte | vtr)
     resets = 0
     for i in range(n):
-        env = gym.make("FourWS-v0", scenario=scenario, curriculum={"episode_duration": 3.0})
+        env = gym.make(
+            "FourWS-v0", scenario=scenario, curriculum={"episode_duration": 3.0}, observe_innovation=innovation
+        )
         obs, _ = env.reset(seed=s + i)
         np.testing.assert_allclose(obs, v_hist[0][i], atol=1e-9, rtol=0)
         need_reset = False
@@ -155,6 +157,7 @@ def test_vector_env_equals_single_envs_seeded_s_plus_i(scenario: str) -> None:
             assert (te or tr) == bool(v_done[k][i])
             need_reset = te or tr
     assert resets >= n  # the comparison covered autoresets
+    assert v_hist[0].shape[1] == (17 if innovation else 16)
 
 
 def test_pickle_and_deepcopy() -> None:
@@ -344,3 +347,39 @@ def test_docstring_follows_gymnasium_sections() -> None:
 def test_info_names_cover_design() -> None:
     for key in DESIGN_INFO_KEYS[:-1]:
         assert key in INFO_NAMES
+
+
+def test_ay_innovation_is_the_low_passed_ekf_innovation_and_flags_a_friction_drop() -> None:
+    """The ``ay_innovation`` observation is the EKF's a_y innovation (``ay_innovation_raw``:
+    measured - predicted before the update) through a first-order low-pass of
+    INNOVATION_TAU_S, exactly; on ``mu_jump`` (1.0 -> 0.4 mid-corner) it rises well above
+    anything it shows before the jump, which the lagged friction estimate does not."""
+    from fourws_gym.controllers import AnalyticFourWS
+    from fourws_gym.instrumented import INNOVATION_TAU_S
+    from fourws_gym.params import load_vehicle
+    from fourws_gym.scenarios import make_scenario
+    from fourws_gym.spec import FOURWS_OBS_INNOVATION
+
+    assert FourWSVectorEnv(2).single_observation_space.shape == (len(FOURWS_OBS),)  # opt-in
+    env = FourWSVectorEnv(4, vehicle="sedan", scenario="mu_jump", observe_innovation=True)
+    assert env.single_observation_space.shape == (len(FOURWS_OBS_INNOVATION),)
+    base = AnalyticFourWS("sedan")
+    obs, info = env.reset(seed=7)
+    j = FOURWS_OBS_INNOVATION.index("ay_innovation")
+    np.testing.assert_array_equal(mirror_observation(obs)[:, j], -obs[:, j])
+    t_jump = make_scenario("mu_jump", load_vehicle("sedan")).friction.t_jump
+    raw, filt, seen, t = [info["ay_innovation_raw"].copy()], [info["ay_innovation"].copy()], [obs[:, j].copy()], [0.0]
+    for _ in range(400):
+        obs, _, term, trunc, info = env.step(base.predict(obs)[0])
+        raw.append(info["ay_innovation_raw"].copy())
+        filt.append(info["ay_innovation"].copy())
+        seen.append(obs[:, j].copy())
+        t.append(float(info["t"][0]))
+    raw_a, filt_a, t_a = np.array(raw), np.array(filt), np.array(t)
+    np.testing.assert_allclose(np.array(seen), np.clip(filt_a, -5.0, 5.0), rtol=1e-6, atol=1e-7)
+    assert np.all(filt_a[0] == 0.0)
+    a = 1.0 - math.exp(-(t_a[1] - t_a[0]) / INNOVATION_TAU_S)
+    np.testing.assert_allclose(filt_a[1:], filt_a[:-1] + a * (raw_a[1:] - filt_a[:-1]), rtol=1e-9, atol=1e-12)
+    before = np.abs(filt_a[(t_a > 0.5) & (t_a < t_jump)]).max(axis=0)
+    after = np.abs(filt_a[(t_a >= t_jump) & (t_a < t_jump + 0.2)]).max(axis=0)
+    assert np.all(after > 3.0 * before), (before, after)

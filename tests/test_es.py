@@ -21,6 +21,7 @@ from agents.train import load_config, main
 from fourws_gym.controllers import AnalyticFourWS
 from fourws_gym.envs.vector_env import FourWSVectorEnv
 from fourws_gym.mirror import mirror_observation
+from fourws_gym.spec import FOURWS_OBS
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -60,8 +61,10 @@ def test_shipped_es_config_validates() -> None:
 
 
 def test_residual_is_mirror_symmetric() -> None:
+    from fourws_gym.spec import FOURWS_OBS
+
     rng = np.random.default_rng(3)
-    n_obs, hidden, n_act = 16, 8, 2
+    n_obs, hidden, n_act = len(FOURWS_OBS), 8, 2
     theta = rng.standard_normal(n_params(n_obs, hidden, n_act))
     env = FourWSVectorEnv(6, vehicle="sedan", scenario="random")
     obs, _ = env.reset(seed=0)
@@ -83,7 +86,7 @@ def test_initial_policy_is_exactly_the_base(tmp_path: Path) -> None:
     cfg = load_config(write(tmp_path, TINY_ES))
     from agents.train import make_env
 
-    n_obs, hidden = 16, 4
+    n_obs, hidden = len(FOURWS_OBS), 4
     theta = init_theta(np.random.default_rng(0), n_obs, hidden, 2)
     pol = MLPResidual(theta, hidden, np.zeros(n_obs), np.ones(n_obs), 2)
     env = make_env(cfg, 4)
@@ -265,4 +268,55 @@ def test_gated_residual_acts_only_near_the_envelope_edge(tmp_path: Path) -> None
     with pytest.raises(ValueError, match="residual_gate"):
         settings({"residual_gate": [0.5, 0.3]})
     with pytest.raises(ValueError, match="residual_gate"):
-        gate_for((0.3, 0.5), n_obs + 1)
+        gate_for((0.3, 0.5), n_obs + 2)
+
+
+def test_innovation_gate_opens_the_residual_on_a_large_innovation(tmp_path: Path) -> None:
+    """``innovation_gate: [0.08, 0.2]``: gate = max(margin gate, clip((|nu| - 0.08) / 0.12, 0, 1))
+    of the observed a_y innovation nu; far inside S_c a large innovation alone opens it; mirror
+    symmetric; it survives save and load; it needs the margin gate, an increasing range and the
+    innovation in the observation."""
+    from agents.es import gate_for
+    from fourws_gym.spec import FOURWS_OBS_INNOVATION
+
+    rng = np.random.default_rng(4)
+    n_obs, n_act = len(FOURWS_OBS_INNOVATION), 2
+    theta = rng.standard_normal(n_params(n_obs, 8, n_act))
+    mu, sd = np.zeros(n_obs), np.ones(n_obs)
+    plain = MLPResidual(theta, 8, mu, sd, n_act)
+    gated = MLPResidual(theta, 8, mu, sd, n_act, gate_for((0.3, 0.5), n_obs, (0.08, 0.2)))
+    obs = rng.uniform(-1.0, 1.0, (64, n_obs))
+    k, j = FOURWS_OBS_INNOVATION.index("envelope_margin_hat"), FOURWS_OBS_INNOVATION.index("ay_innovation")
+    obs[:, k] = np.where(np.arange(64) % 2 == 0, 0.9, 0.4)  # far inside (gate 0) / near the edge (0.5)
+    obs[:, j] = np.linspace(-0.3, 0.3, 64)
+    a, g = plain.predict(obs)[0], gated.predict(obs)[0]
+    margin_gate = np.clip((0.5 - obs[:, k]) / 0.2, 0.0, 1.0)
+    factor = np.maximum(margin_gate, np.clip((np.abs(obs[:, j]) - 0.08) / 0.12, 0.0, 1.0))
+    np.testing.assert_allclose(g, a * factor[:, None], rtol=1e-6, atol=1e-7)
+    quiet = (obs[:, k] > 0.5) & (np.abs(obs[:, j]) <= 0.08)
+    loud = (obs[:, k] > 0.5) & (np.abs(obs[:, j]) >= 0.2)
+    assert np.all(g[quiet] == 0.0) and quiet.any()
+    np.testing.assert_allclose(g[loud], a[loud], rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(gated.predict(mirror_observation(obs))[0], -g, atol=1e-7)
+    gated.save(tmp_path)
+    np.testing.assert_array_equal(MLPResidual.load(tmp_path).predict(obs)[0], g)
+    with pytest.raises(ValueError, match="innovation_gate needs residual_gate"):
+        settings({"innovation_gate": [0.08, 0.2]})
+    with pytest.raises(ValueError, match="innovation_off < innovation_full"):
+        settings({"residual_gate": [0.3, 0.5], "innovation_gate": [0.2, 0.08]})
+    with pytest.raises(ValueError, match="observe_innovation: true"):
+        gate_for((0.3, 0.5), len(FOURWS_OBS), (0.08, 0.2))
+
+
+def test_es_trains_on_the_innovation_observation(tmp_path: Path) -> None:
+    """``env_kwargs.observe_innovation: true`` with the innovation gate: the run's policy reads 17
+    components, and a policy of the wrong width is a clear error, not a broadcast."""
+    cfg = {**TINY_ES, "total_timesteps": 8_000, "eval_interval": 100_000,
+           "env_kwargs": {**TINY_ES["env_kwargs"], "observe_innovation": True},
+           "algo_kwargs": {**TINY_ES["algo_kwargs"], "residual_gate": [0.3, 0.5], "innovation_gate": [0.08, 0.2]}}
+    runs = tmp_path / "runs"
+    assert main(["--config", str(write(tmp_path, cfg)), "--runs-dir", str(runs), "--no-progress-bar"]) == 0
+    policy = MLPResidual.load(_run_dir(runs) / "final")
+    assert policy.gate is not None and len(policy.gate) == 6 and len(policy.mu) == 17
+    with pytest.raises(ValueError, match="trained on 17"):
+        policy.predict(np.zeros((2, 16), np.float32))

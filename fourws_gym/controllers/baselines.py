@@ -2,7 +2,8 @@
 
 They read only FourWS-v0's observation (the information an agent gets) plus design-time
 knowledge of the *nominal* vehicle (geometry, stiffness, actuator limits), and work on a
-single observation (16,) or a batch (N, 16) from the vector env.
+single observation (16,) or a batch (N, 16) from the vector env ((17,) with the env's
+``observe_innovation=True``: the controllers read the first 16 by name).
 
 * :class:`PassiveFWS` - the conventional car: every actuator at zero.
 * :class:`DualSpeedFeedforward` - zero-sideslip feedforward with the dual-critical-speed mode

@@ -15,7 +15,7 @@ from fourws_gym import maneuvers as M
 from fourws_gym.curriculum import Curriculum
 from fourws_gym.envs.checks import check_action, check_seed, info_row_to_dict
 from fourws_gym.params import EKFParams, SensorParams, VehicleParams
-from fourws_gym.spec import ACTION_NAMES, ACTUATOR_MODES, FOURWS_OBS, OBS_LIMIT
+from fourws_gym.spec import ACTION_NAMES, ACTUATOR_MODES, OBS_LIMIT
 from fourws_gym.task.core import FrictionEstimator, TaskCore
 from fourws_gym.task.reward import RewardFunction, RewardWeights
 
@@ -72,7 +72,8 @@ class FourWSEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Observation Space
 
-    ``Box(-5, 5, (16,), float32)``, normalized, each component clipped to its bound:
+    ``Box(-5, 5, (16,), float32)`` (``(17,)`` with ``observe_innovation=True``), normalized,
+    each component clipped to its bound:
 
     | Num | Observation                                   | Scale / unit              |
     |-----|-----------------------------------------------|---------------------------|
@@ -92,6 +93,7 @@ class FourWSEnv(gym.Env[np.ndarray, np.ndarray]):
     | 13  | envelope margin 1 - max(abs(10..12))          | estimated, clipped <= 1   |
     | 14  | friction value the controller is given        | [-]                       |
     | 15  | measured longitudinal acceleration            | / 10 m/s^2                |
+    | 16  | EKF a_y innovation, low-passed over 0.1 s (only with ``observe_innovation``) | / 1 m/s^2 |
 
     Components 10-13 use the EKF estimate, the nominal vehicle and the given friction. The given
     friction (``friction_estimator``, :class:`~fourws_gym.task.FrictionEstimator`):
@@ -102,7 +104,12 @@ class FourWSEnv(gym.Env[np.ndarray, np.ndarray]):
     vehicle (:mod:`fourws_gym.instrumented`). r_ref is the linear 2-DOF model (seed 001
     eq. 12, nominal parameters) driven by the driver's steer, saturated at
     mu_given g / vx_hat. ``observe_true_state=True`` swaps the true (beta, r, vx) in for the EKF
-    estimate (ablation). Names, scales and mirror signs: :data:`fourws_gym.spec.FOURWS_OBS`.
+    estimate (ablation). ``observe_innovation=True`` appends the EKF's lateral-acceleration
+    innovation (measured a_y minus the filter's prediction before its update; info
+    ``ay_innovation_raw``) through a 0.1 s low-pass (info ``ay_innovation``): it stays near its
+    noise while the filter's model holds and jumps when the tires suddenly give less than the
+    given friction allows, before the friction estimate follows. Names, scales and mirror signs:
+    :data:`fourws_gym.spec.FOURWS_OBS` (:data:`~fourws_gym.spec.FOURWS_OBS_INNOVATION`).
 
     ## Rewards
 
@@ -161,6 +168,7 @@ class FourWSEnv(gym.Env[np.ndarray, np.ndarray]):
     | ``curriculum`` | ``Curriculum()`` | dict or dataclass |
     | ``spin_beta_limit`` | 15 deg | spin-out sideslip [rad] |
     | ``plant`` | ``None`` | the vehicle that drives, when it differs from the ``vehicle`` the ECU knows |
+    | ``observe_innovation`` | False | append the low-passed EKF a_y innovation to the observation |
     | ``render_mode`` | ``None`` | ``"rgb_array"`` or ``"human"`` |
     | ``render_size`` | (960, 540) | frame size [px] |
 
@@ -175,8 +183,9 @@ class FourWSEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Version History
 
-    * v0: initial release (the reward, the friction estimator and the info columns
-      ``ay_measured`` ... ``ax`` were added without changing the default dynamics).
+    * v0: initial release (the reward, the friction estimator, the info columns
+      ``ay_measured`` ... ``ay_innovation`` and the opt-in ``observe_innovation`` were added
+      without changing the default dynamics or observation).
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 30}
@@ -200,6 +209,7 @@ class FourWSEnv(gym.Env[np.ndarray, np.ndarray]):
         curriculum: Curriculum | Mapping[str, Any] | None = None,
         spin_beta_limit: float = math.radians(15.0),
         plant: str | VehicleParams | None = None,
+        observe_innovation: bool = False,
         render_mode: str | None = None,
         render_size: Sequence[int] = (960, 540),
         **unknown: Any,
@@ -217,12 +227,12 @@ class FourWSEnv(gym.Env[np.ndarray, np.ndarray]):
         self.core = TaskCore(
             1, vehicle, scenario, actuators, dt, substeps, sensors, ekf, mu_observation,
             mu_nominal, friction_estimator, observe_true_state, randomize_vehicle, reward_weights,
-            reward, curriculum, spin_beta_limit, plant,
+            reward, curriculum, spin_beta_limit, plant, observe_innovation,
         )
         self.render_mode = render_mode
         n_act = len(ACTUATOR_MODES[actuators])
         self.action_space = spaces.Box(-1.0, 1.0, (n_act,), dtype=np.float32)
-        self.observation_space = spaces.Box(-OBS_LIMIT, OBS_LIMIT, (len(FOURWS_OBS),), dtype=np.float32)
+        self.observation_space = spaces.Box(-OBS_LIMIT, OBS_LIMIT, self.core.obs.shape[1:], dtype=np.float32)
         self.action_names = tuple(ACTION_NAMES[int(i)] for i in self.core.action_index)
         self.metadata = {**self.metadata, "render_fps": int(round(min(30.0, 1.0 / self.core.dt)))}
         self._n_act = n_act

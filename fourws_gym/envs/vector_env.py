@@ -18,7 +18,7 @@ from fourws_gym.curriculum import Curriculum
 from fourws_gym.envs.checks import check_action, check_seeds, info_row_to_dict
 from fourws_gym.envs.fourws_env import check_render_size
 from fourws_gym.params import EKFParams, SensorParams, VehicleParams
-from fourws_gym.spec import ACTUATOR_MODES, FOURWS_OBS, INFO_BOOL, INFO_NAMES, OBS_LIMIT
+from fourws_gym.spec import ACTUATOR_MODES, INFO_BOOL, INFO_NAMES, OBS_LIMIT
 from fourws_gym.task.core import FrictionEstimator, TaskCore
 from fourws_gym.task.reward import RewardFunction, RewardWeights
 
@@ -77,6 +77,7 @@ class FourWSVectorEnv(VectorEnv):
         curriculum: Curriculum | Mapping[str, Any] | None = None,
         spin_beta_limit: float = math.radians(15.0),
         plant: str | VehicleParams | None = None,
+        observe_innovation: bool = False,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         render_mode: str | None = None,
         render_size: Sequence[int] = (960, 540),
@@ -102,13 +103,13 @@ class FourWSVectorEnv(VectorEnv):
         self.core = TaskCore(
             num_envs, vehicle, scenario, actuators, dt, substeps, sensors, ekf, mu_observation,
             mu_nominal, friction_estimator, observe_true_state, randomize_vehicle, reward_weights,
-            reward, curriculum, spin_beta_limit, plant,
+            reward, curriculum, spin_beta_limit, plant, observe_innovation,
         )
         self.num_envs = self.core.num_envs
         self.render_mode = render_mode
         n_act = len(ACTUATOR_MODES[actuators])
         self.single_action_space = spaces.Box(-1.0, 1.0, (n_act,), dtype=np.float32)
-        self.single_observation_space = spaces.Box(-OBS_LIMIT, OBS_LIMIT, (len(FOURWS_OBS),), dtype=np.float32)
+        self.single_observation_space = spaces.Box(-OBS_LIMIT, OBS_LIMIT, self.core.obs.shape[1:], dtype=np.float32)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self._n_act = n_act

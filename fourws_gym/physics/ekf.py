@@ -197,11 +197,14 @@ def ekf_step_row(
     A: np.ndarray,
     Pp: np.ndarray,
     T: np.ndarray,
-) -> None:
+) -> float:
     """One predict-update cycle of one vehicle, in place on ``xh`` (4,) and ``P`` (4, 4).
 
     ``u_prev``/``u_now`` rows are (delta_f, delta_r, M_z, a_x,m) of step k-1 and k; ``q``
     (4,) and ``rr`` (2,) the diagonals of Q and R; ``A``, ``Pp``, ``T`` scratch (4, 4) arrays.
+
+    :return: the lateral-acceleration innovation z_ay - h(x_k|k-1, u_k) [m/s^2]: the measured
+        a_y minus what the model predicts before the update
     """
     # predict: Euler x + h f(x, u) in n steps (n = 1 unless the model's fastest mode needs
     # more, see physics.common.internal_steps); A = prod_k (I + h J_k); theta is constant
@@ -310,17 +313,19 @@ def ekf_step_row(
         xh[3] = THETA_MAX
     elif xh[3] < THETA_MIN:
         xh[3] = THETA_MIN
+    return y0
 
 
 @jit
-def ekf_batch(xh, P, u_prev, u_now, z, mu, p, q, rr, dt):
+def ekf_batch(xh, P, u_prev, u_now, z, mu, p, q, rr, dt, innovation):
     """:func:`ekf_step_row` over N vehicles, in place, without argument checks (the batched
-    kernel behind :func:`ekf_step`; for benchmarks)."""
+    kernel behind :func:`ekf_step`; for benchmarks); the a_y innovations go to ``innovation``
+    (N,)."""
     A = np.empty((NXH, NXH))
     Pp = np.empty((NXH, NXH))
     T = np.empty((NXH, NXH))
     for i in range(xh.shape[0]):
-        ekf_step_row(
+        innovation[i] = ekf_step_row(
             xh[i], P[i], u_prev[i], u_now[i], z[i, 0], z[i, 1], mu[i], p[i], q, rr, dt, A, Pp, T
         )
 
@@ -409,7 +414,8 @@ def ekf_step(
     Q: np.ndarray,
     R: np.ndarray,
     dt: float,
-) -> tuple[np.ndarray, np.ndarray]:
+    return_innovation: bool = False,
+) -> tuple[np.ndarray, ...]:
     """One predict-update cycle for N vehicles (pure: returns new arrays).
 
     :param x: (N, 4) estimates (beta, r, v_x, theta)
@@ -423,7 +429,9 @@ def ekf_step(
         stiffness, with P's theta row and column 0)
     :param R: (2, 2) diagonal measurement noise covariance
     :param dt: filter step [s]
-    :return: (x, P) after the update
+    :param return_innovation: also return the (N,) lateral-acceleration innovations
+        z_ay - h(x_k|k-1, u_k) [m/s^2] of the update
+    :return: (x, P) after the update (and the innovations)
     """
     x_ = _rows("x", x, NXH).copy()
     _check_theta(x_)
@@ -447,8 +455,9 @@ def ekf_step(
         )
     if not (math.isfinite(dt) and dt > 0):
         raise ValueError(f"dt={dt!r} must be > 0 s")
+    innovation = np.zeros(n)
     ekf_batch(
         x_, P_, _rows("u_prev", u_prev, 4, n), _rows("u_now", u_now, 4, n), _rows("z", z, 2, n),
-        _rows("mu", mu, 1, n), _param_rows(params, n), q, rr, float(dt),
+        _rows("mu", mu, 1, n), _param_rows(params, n), q, rr, float(dt), innovation,
     )
-    return x_, P_
+    return (x_, P_, innovation) if return_innovation else (x_, P_)

@@ -117,6 +117,7 @@ class TaskCore:
         curriculum: Curriculum | Mapping[str, Any] | None,
         spin_beta_limit: float,
         plant: str | VehicleParams | None = None,
+        observe_innovation: bool = False,
     ) -> None:
         n = check_int("num_envs", num_envs, 1, 1 << 24)
         self.num_envs = n
@@ -128,6 +129,7 @@ class TaskCore:
         check_range("spin_beta_limit", spin_beta_limit, 0.01, 0.6, low_inclusive=False)
         check_range("mu_nominal", mu_nominal, 0.05, 1.5)
         observe_true_state = _bool("observe_true_state", observe_true_state)
+        self.observe_innovation = _bool("observe_innovation", observe_innovation)
         if randomize_vehicle is not None:
             randomize_vehicle = _bool("randomize_vehicle", randomize_vehicle)
         self.sensors = build(SensorParams, sensors, "sensors")
@@ -227,7 +229,7 @@ class TaskCore:
         self.aux = np.zeros((n, K.NAUX))
         self.out = np.zeros((n, L.NO))
         self.env = np.zeros((n, V.NV))
-        self.obs = np.zeros((n, K.NOBS))
+        self.obs = np.zeros((n, K.NOBS + (1 if self.observe_innovation else 0)))
         self.info = np.zeros((n, K.NINFO))
         self.rew = np.zeros((n, len(self.reward_names)))
         self.reward = np.zeros(n)

@@ -35,12 +35,13 @@ _I = {name: j for j, name in enumerate(INFO_NAMES)}
     I_MARGIN, I_COST, I_FYF, I_FYR, I_T, I_AY, I_DFD, I_OV, I_MZ, I_MARGIN_FWS, I_ALPHA_F,
     I_ALPHA_R, I_X, I_Y, I_PSI, I_SW, I_RREF_OBS, I_MU_OBS, I_FZF, I_FZR, I_MARGIN_HAT,
     I_AFS, I_ARS, I_RMAX, I_RREF_LIN, I_AY_M, I_R_M, I_AX_M, I_UF_HAT, I_UR_HAT, I_UY_HAT,
-    I_BETA_OBS, I_R_OBS, I_VX_OBS, I_AX,
+    I_BETA_OBS, I_R_OBS, I_VX_OBS, I_AX, I_AY_INNOV_RAW, I_AY_INNOV,
 ) = (_I[n] for n in INFO_NAMES)
 NOBS = len(spec.FOURWS_OBS)
 OBS_LIMIT = spec.OBS_LIMIT
 _SCALES = spec.FOURWS_OBS.scales
 S_BETA, S_R, S_VX, S_ACC, S_DELTA = _SCALES[0], _SCALES[1], _SCALES[2], _SCALES[3], _SCALES[5]
+S_INNOV = spec.FOURWS_OBS_INNOVATION.scales[-1]
 
 # ---- task config row ------------------------------------------------------------------------
 C_BETA_LIMIT = 0  # spin-out sideslip [rad]
@@ -109,6 +110,8 @@ def observe_row(info: np.ndarray, p: np.ndarray, obs: np.ndarray) -> None:
     obs[13] = _clip(info[I_MARGIN_HAT], -lim, 1.0)
     obs[14] = _clip(info[I_MU_OBS], -lim, lim)
     obs[15] = _clip(info[I_AX_M] / S_ACC, -lim, lim)
+    if obs.shape[0] > NOBS:  # observe_innovation
+        obs[NOBS] = _clip(info[I_AY_INNOV] / S_INNOV, -lim, lim)
 
 
 @jit(inline="always")
