@@ -224,7 +224,9 @@ def load_policy(
 ) -> Any:
     """Load an agent as a policy on FourWS-v0's own observation, as it was trained and
     validated: mirror-symmetric and/or residual on AnalyticFourWS as its ``config.yaml``
-    says (agents with observation-changing wrappers: use :func:`load_agent`).
+    says (agents with observation-changing wrappers: use :func:`load_agent`; agents trained
+    with ``env_kwargs.observe_innovation: true`` need an env made with it, or
+    ``load_agent(path).make_env(...)``).
 
     :param path: directory or model file
     :param symmetric: wrap in :class:`~fourws_gym.mirror.MirrorSymmetricPolicy` (None: as

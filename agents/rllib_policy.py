@@ -37,7 +37,7 @@ from typing import Any, cast
 
 import numpy as np
 
-from fourws_gym.spec import FOURWS_OBS, OBS_LIMIT
+from fourws_gym.spec import FOURWS_OBS, FOURWS_OBS_INNOVATION, OBS_LIMIT, fourws_observation_spec
 
 __all__ = [
     "FORMAT",
@@ -325,8 +325,8 @@ class RLModulePolicy(_SB3Interface):
             log_std = cand[0].detach().cpu().numpy()
         meta = {**self.meta, "algo": self.algo, "source": str(self.checkpoint),
                 "env_kwargs": self.env_kwargs}
-        if self.obs_dim == len(FOURWS_OBS):
-            meta["observation"] = list(FOURWS_OBS.names)  # the layout it was trained on
+        if self.obs_dim in (len(FOURWS_OBS), len(FOURWS_OBS_INNOVATION)):  # the layout it was trained on
+            meta["observation"] = list(fourws_observation_spec(self.obs_dim).names)
         return MLPPolicy([(w, b, a) for w, b, a in layers], self.action_dim, squash,
                          self.obs_mean, self.obs_std, self.obs_clip, log_std, meta)
 

@@ -13,7 +13,7 @@ import yaml
 
 import fourws_gym as fw
 from agents.benchmark import PRETRAINED, main
-from agents.policies import load_policy
+from agents.policies import load_agent, load_policy
 from agents.report import baseline_goals, evaluate_goals
 from fourws_gym.config import to_dict
 from fourws_gym.envs import FourWSVectorEnv
@@ -275,8 +275,14 @@ def test_shipped_agent_loads_with_pinned_versions_and_runs(agent: str) -> None:
     readme = (d / "README.md").read_text()
     for what in ("Command", "Seed", "Wall-clock", "Versions", "numpy"):
         assert what in readme, what
+    agent = load_agent(d)
     policy = load_policy(d)
-    venv = FourWSVectorEnv(4, scenario="random")
+    # the observation it was trained on (observe_innovation: 17 components)
+    innovation = bool(agent.config.env_kwargs.get("observe_innovation", False)) if agent.config else False
+    venv = FourWSVectorEnv(4, scenario="random", observe_innovation=innovation)
     roll = rollout(policy, venv, seed=0)
     assert np.all(np.isfinite(roll.reward))
     assert (roll.length > 100).all()
+    # and through its own env stack, as the benchmark runs it
+    roll = rollout(agent, agent.make_env(4, scenario="random"), seed=0)
+    assert np.all(np.isfinite(roll.reward)) and (roll.length > 100).all()

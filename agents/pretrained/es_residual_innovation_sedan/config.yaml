@@ -13,18 +13,18 @@ eval_seeds:
 - 1
 eval_episodes: 32
 symmetric: false
-residual_scale: 0.25
+residual_scale: 0.5
 residual_gains:
-  k_yaw: 1.0
+  k_yaw: 0.7
   k_yaw_rear: 0.1
-  k_yaw_rear_4ws: 0.75
-  k_beta_rate: 0.0
-  k_beta: 0.0
+  k_yaw_rear_4ws: 1.5
+  k_beta_rate: 0.1
+  k_beta: 0.2
   front_margin: 0.5
-  rear_margin: 1.0
-  rear_release: 0.5
+  rear_margin: 1.2
+  rear_release: 0.0
   yaw_margin: 0.7
-  ay_slack: 0.3
+  ay_slack: 0.1
   ff_nonlinear: 1.0
   yaw_moment_bandwidth: 8.0
   front_gate: 0.0
@@ -35,6 +35,7 @@ env_kwargs:
   actuators: front_rear
   scenario: random
   randomize_vehicle: true
+  observe_innovation: true
 reward: null
 wrappers: []
 info_keys:
@@ -52,3 +53,9 @@ algo_kwargs:
   cost_weight: 2.0
   spin_weight: 1.0
   cvar_fraction: 0.25
+  residual_gate:
+  - 0.15
+  - 0.35
+  innovation_gate:
+  - 0.08
+  - 0.2
