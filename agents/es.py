@@ -224,21 +224,20 @@ def gate_for(
     on FourWS-v0's observation layout."""
     if residual_gate is None:
         return None
-    from fourws_gym.spec import FOURWS_OBS, FOURWS_OBS_INNOVATION
+    from fourws_gym.spec import fourws_observation_spec
 
-    if n_obs not in (len(FOURWS_OBS), len(FOURWS_OBS_INNOVATION)):
-        raise ValueError(
-            f"algo_kwargs.residual_gate needs FourWS-v0's {len(FOURWS_OBS)} observations "
-            f"({len(FOURWS_OBS_INNOVATION)} with observe_innovation); the env stack gives {n_obs}"
-        )
-    gate: Gate = (FOURWS_OBS.index("envelope_margin_hat"), float(residual_gate[0]), float(residual_gate[1]))
+    try:
+        spec = fourws_observation_spec(n_obs)
+    except ValueError as exc:
+        raise ValueError(f"algo_kwargs.residual_gate needs FourWS-v0's observation: {exc}") from exc
+    gate: Gate = (spec.index("envelope_margin_hat"), float(residual_gate[0]), float(residual_gate[1]))
     if innovation_gate is not None:
-        if n_obs != len(FOURWS_OBS_INNOVATION):
+        if "ay_innovation" not in spec.names:
             raise ValueError(
                 "algo_kwargs.innovation_gate needs the a_y innovation in the observation: set "
                 "env_kwargs observe_innovation: true"
             )
-        gate += (FOURWS_OBS_INNOVATION.index("ay_innovation"), float(innovation_gate[0]), float(innovation_gate[1]))
+        gate += (spec.index("ay_innovation"), float(innovation_gate[0]), float(innovation_gate[1]))
     return gate
 
 

@@ -70,8 +70,8 @@ E_UPREV = 3  # EKF inputs of the previous step (4): delta_f, delta_r, M_z comman
 E_AY = 7  # measured lateral acceleration [m/s^2]
 E_R = 8  # measured yaw rate [rad/s]
 E_AX = 9  # measured longitudinal acceleration [m/s^2]
-E_AY_INNOV = 10  # the EKF's a_y innovation of the last step: measured - predicted [m/s^2]
-E_AY_INNOV_F = 11  # the same, low-passed over INNOVATION_TAU_S [m/s^2]
+E_AY_INNOV_RAW = 10  # the EKF's a_y innovation of the last step: measured - predicted [m/s^2]
+E_AY_INNOV = 11  # the same, low-passed over INNOVATION_TAU_S [m/s^2]
 NE = 12
 
 INNOVATION_TAU_S = 0.1
@@ -80,8 +80,10 @@ INNOVATION_TAU_S = 0.1
 filter's model holds and spikes for one step when the tires suddenly give less than the model
 allows (a friction drop: ~2 m/s^2 on the sedan's ``mu_jump``), after which the filter explains
 the rest by a wrong sideslip; over 0.1 s the low-pass keeps that spike and the following biased
-innovations visible for ~0.2 s above its noise (~0.06 m/s^2 at most on the benchmark's
-maneuvers without a friction change)."""
+innovations visible for ~0.2 s (0.2-0.45 m/s^2) above its noise (at most 0.06-0.16 m/s^2 on the
+benchmark's ISO 7401, slalom, lane change, seed 000, low-mu sine and straight runs). It is
+also large (up to ~0.6 m/s^2) where the tires saturate beyond the filter's model without a
+friction change, as in FMVSS 126 at 270 deg."""
 
 # ---- true envelope row ------------------------------------------------------------------
 V_UF = 0  # front utilization alpha_f / alpha_f,sat (signed)
@@ -268,11 +270,11 @@ def instrumented_step_row(
     unow[1] = act[L.A_REAR]
     unow[2] = act[L.A_MZ]  # the ECU knows its yaw-moment command, not what the tires give
     unow[3] = ecu[E_AX]
-    ecu[E_AY_INNOV] = ekf_step_row(
+    ecu[E_AY_INNOV_RAW] = ekf_step_row(
         xh, P, ecu[E_UPREV : E_UPREV + 4], unow, ecu[E_AY], ecu[E_R], ecu[E_MU_OBS], pn, qd, rd,
         dt, A, Pp, T,
     )
-    ecu[E_AY_INNOV_F] += (ecu[E_AY_INNOV] - ecu[E_AY_INNOV_F]) * (1.0 - math.exp(-dt / INNOVATION_TAU_S))
+    ecu[E_AY_INNOV] += (ecu[E_AY_INNOV_RAW] - ecu[E_AY_INNOV]) * (1.0 - math.exp(-dt / INNOVATION_TAU_S))
     for j in range(4):
         ecu[E_UPREV + j] = unow[j]
     _true_envelope(x, act, out, df_base, p, mu_next, env)
@@ -300,7 +302,7 @@ _I = {name: j for j, name in enumerate(INFO_NAMES)}
     I_BETA, I_R, I_VX, I_BETA_HAT, I_R_HAT, I_VX_HAT, I_DF, I_DR, I_MU_OBS, I_INSIDE, I_MARGIN,
     I_MARGIN_FWS, I_FYF, I_FYR, I_FZF, I_FZR, I_AY, I_AX, I_OV, I_MZ, I_ALPHA_F, I_ALPHA_R, I_AFS,
     I_ARS, I_RMAX, I_X, I_Y, I_PSI, I_AY_M, I_R_M, I_AX_M, I_UF_HAT, I_UR_HAT, I_UY_HAT,
-    I_MARGIN_HAT, I_BETA_OBS, I_R_OBS, I_VX_OBS, I_AY_INNOV, I_AY_INNOV_F,
+    I_MARGIN_HAT, I_BETA_OBS, I_R_OBS, I_VX_OBS, I_AY_INNOV_RAW, I_AY_INNOV,
 ) = (
     _I[n] for n in (
         "beta", "yaw_rate", "vx", "beta_hat", "yaw_rate_hat", "vx_hat", "delta_f", "delta_r",
@@ -376,6 +378,6 @@ def vehicle_info_row(
     info[I_BETA_OBS] = b_o
     info[I_R_OBS] = r_o
     info[I_VX_OBS] = v_o
+    info[I_AY_INNOV_RAW] = ecu[E_AY_INNOV_RAW]
     info[I_AY_INNOV] = ecu[E_AY_INNOV]
-    info[I_AY_INNOV_F] = ecu[E_AY_INNOV_F]
     return b_o, r_o, v_o
