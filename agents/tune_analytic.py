@@ -2,7 +2,10 @@
 
     python -m agents.tune_analytic [--episodes 256] [--limit-episodes 0] [--rounds 2] [--out FILE.json]
 
-The committed record (AnalyticGains' defaults) is ``--episodes 1024 --limit-episodes 512``.
+The committed record (AnalyticGains' defaults) is ``--episodes 1024 --limit-episodes 512``,
+then ``--amend yaw_deadband=0.005`` (a gain the search does not tune: the deadband on the
+yaw-rate error, set from the gyro's noise; the amendment records the objective before and
+after on the record's own episodes).
 
 Objective: FourWS-v0's reward (the agents' training objective) per step of the *full*
 episode, over ``--episodes`` random training episodes (scenario="random", plant randomization
@@ -74,7 +77,7 @@ LIMIT_SEED0 = 20_000
 START_GAINS = AnalyticGains(
     k_yaw=1.5, k_yaw_rear=0.1, k_yaw_rear_4ws=0.5, k_beta_rate=0.1, k_beta=0.0, front_margin=0.4,
     rear_margin=1.2, rear_release=0.0, yaw_margin=0.7, ay_slack=0.1, ff_nonlinear=1.0,
-    yaw_moment_bandwidth=8.0, front_gate=0.0, threshold=0.05,
+    yaw_moment_bandwidth=8.0, front_gate=0.0, threshold=0.05, yaw_deadband=0.0,
 )
 SPIN_PENALTY = 30.0
 OUTSIDE_PENALTY = 1.0
@@ -133,6 +136,64 @@ def improvement(cand: dict[str, Any], best: dict[str, Any]) -> tuple[float, floa
     return gain, float(np.sqrt(var))
 
 
+def make_envs(episodes: int, limit_episodes: int) -> dict[tuple[str, str, str], FourWSVectorEnv]:
+    """The objective's vector envs: ``episodes`` random training episodes per configuration,
+    and ``limit_episodes`` of :data:`LIMIT_CURRICULUM` (0: none)."""
+    envs = {
+        ("training", veh, act): FourWSVectorEnv(episodes, vehicle=veh, actuators=act, scenario="random")
+        for veh, act in CONFIGS
+    }
+    if limit_episodes:
+        envs.update({
+            ("limit", veh, act): FourWSVectorEnv(
+                limit_episodes, vehicle=veh, actuators=act, scenario="random", curriculum=LIMIT_CURRICULUM,
+            )
+            for veh, act in CONFIGS
+        })
+    return envs
+
+
+def entry(g: AnalyticGains, ev: dict[str, Any], **extra: Any) -> dict[str, Any]:
+    """One record entry: the gains, the objective and its diagnostics."""
+    return {"gains": dataclasses.asdict(g), **{k: v for k, v in ev.items() if k != "per_episode"}, **extra}
+
+
+def amend(path: Path, settings: list[str], argv: list[str]) -> None:
+    """``--amend``: set gains that the search does not tune on the record's best, evaluate
+    before and after on the record's own episodes, and append the amendment to the record."""
+    record = json.loads(path.read_text())
+    known = {f.name for f in dataclasses.fields(AnalyticGains)}
+    changes: dict[str, float] = {}
+    for item in settings:
+        name, sep, value = item.partition("=")
+        if not sep or name not in known:
+            raise ValueError(f"--amend {item!r}: expected NAME=VALUE with NAME one of {sorted(known)}")
+        try:
+            changes[name] = float(value)
+        except ValueError:
+            raise ValueError(f"--amend {item!r}: value {value!r} is not a number") from None
+    t0 = time.time()
+    # a gain the record predates takes START_GAINS' value (as it was when the record was made)
+    before_g = dataclasses.replace(START_GAINS, **record["best"]["gains"])
+    after_g = dataclasses.replace(before_g, **changes)
+    envs = make_envs(record["episodes_per_configuration"], record["limit_episodes_per_configuration"])
+    before, after = evaluate(before_g, envs), evaluate(after_g, envs)
+    gain, se = improvement(after, before)
+    record.setdefault("amendments", []).append({
+        "command": " ".join(["python -m agents.tune_analytic", *argv]),
+        "set": changes,
+        "before": entry(before_g, before),
+        "after": entry(after_g, after),
+        "improvement": gain,
+        "improvement_se": se,
+        "wall_clock_s": round(time.time() - t0, 1),
+    })
+    record["best"] = entry(after_g, after)
+    path.write_text(json.dumps(record, indent=1))
+    print(f"objective {before['objective']:.4f} -> {after['objective']:.4f} ({gain:+.4f} +- {se:.4f}); "
+          f"wrote {path}")
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--episodes", type=int, default=256, help="training episodes per configuration")
@@ -144,27 +205,21 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--accept-z", type=float, default=0.0,
                     help="standard errors the paired improvement must exceed to accept a candidate "
                          "(0: any improvement of the objective, the rule of the committed record)")
+    ap.add_argument("--amend", action="append", default=[], metavar="NAME=VALUE",
+                    help="instead of searching: set a gain that is not searched (e.g. yaw_deadband, set from "
+                         "the sensor noise) on the best of the record at --out, evaluate both on the record's "
+                         "episodes and append the amendment to the record (its best becomes the amended gains)")
     args = ap.parse_args(argv)
     argv = list(sys.argv[1:] if argv is None else argv)
     t0 = time.time()
+    if args.amend:
+        amend(args.out, args.amend, argv)
+        return
     if args.episodes < 2 or args.limit_episodes < 0:
         raise ValueError(f"--episodes={args.episodes} must be >= 2 and --limit-episodes={args.limit_episodes} >= 0")
-    envs = {
-        ("training", veh, act): FourWSVectorEnv(args.episodes, vehicle=veh, actuators=act, scenario="random")
-        for veh, act in CONFIGS
-    }
-    if args.limit_episodes:
-        envs.update({
-            ("limit", veh, act): FourWSVectorEnv(
-                args.limit_episodes, vehicle=veh, actuators=act, scenario="random", curriculum=LIMIT_CURRICULUM,
-            )
-            for veh, act in CONFIGS
-        })
+    envs = make_envs(args.episodes, args.limit_episodes)
     best = START_GAINS
     best_eval = evaluate(best, envs)
-
-    def entry(g: AnalyticGains, ev: dict[str, Any], **extra: Any) -> dict[str, Any]:
-        return {"gains": dataclasses.asdict(g), **{k: v for k, v in ev.items() if k != "per_episode"}, **extra}
 
     history = [entry(best, best_eval)]
     print(f"start objective {best_eval['objective']:.4f}")

@@ -130,3 +130,52 @@ def test_feedforward_alone_makes_the_hard_case_worse_and_analytic_handles_it() -
     assert np.mean([m.max_abs_beta_deg for m in ff]) > np.mean([m.max_abs_beta_deg for m in fws])
     assert np.mean([m.time_outside for m in an]) < 0.05 < np.mean([m.time_outside for m in fws])
     assert not any(m.spin_out for m in an)
+
+
+def test_deadband_is_zero_inside_continuous_and_exact_beyond_twice_its_width() -> None:
+    from fourws_gym.controllers.baselines import deadband
+
+    e = np.linspace(-0.03, 0.03, 6001)
+    out = deadband(e, 0.005)
+    assert np.all(out[np.abs(e) <= 0.005] == 0.0)
+    assert np.array_equal(out[np.abs(e) >= 0.01], e[np.abs(e) >= 0.01])
+    assert np.array_equal(out, -deadband(-e, 0.005))  # odd
+    assert np.max(np.abs(np.diff(out))) <= 3.0 * (e[1] - e[0]) + 1e-12  # continuous: slope at most 3 (at 2 w)
+    assert np.array_equal(deadband(e, 0.0), e)
+
+
+@pytest.mark.parametrize("vehicle", ["sedan", "4wdev"])
+def test_yaw_deadband_keeps_the_estimate_noise_from_steering_a_straight_road(vehicle: str) -> None:
+    """Without the deadband the yaw-rate feedback acts on the estimate's noise and the car
+    yaws on a straight road (measured: 0.21 deg/s on the sedan, 0.28 on the 4WDEV, over the
+    benchmark's 10 noise seeds); with it the drift is about half and below the agents' 0.2 deg/s
+    criterion."""
+    from fourws_gym.evaluation import evaluate
+
+    drift = {}
+    for w in (0.0, AnalyticGains().yaw_deadband):
+        ctrl = AnalyticFourWS(vehicle, gains=dataclasses.replace(AnalyticGains(), yaw_deadband=w))
+        drift[w] = evaluate(ctrl, vehicle, ["straight"])["straight"].metrics["yaw_drift_deg_s"]
+    assert drift[0.0] > 0.2
+    assert drift[AnalyticGains().yaw_deadband] < 0.6 * drift[0.0]
+    assert drift[AnalyticGains().yaw_deadband] < 0.2
+
+
+def test_tune_analytic_amend_records_a_setting_before_and_after(tmp_path: Path) -> None:
+    from agents import tune_analytic
+
+    out = tmp_path / "tuning.json"
+    base = {k: v for k, v in dataclasses.asdict(AnalyticGains()).items() if k != "yaw_deadband"}
+    out.write_text(json.dumps({
+        "best": {"gains": base}, "episodes_per_configuration": 4, "limit_episodes_per_configuration": 0,
+    }))
+    tune_analytic.main(["--out", str(out), "--amend", "yaw_deadband=0.01"])
+    record = json.loads(out.read_text())
+    (am,) = record["amendments"]
+    assert am["before"]["gains"]["yaw_deadband"] == 0.0  # the record predates the gain
+    assert am["after"]["gains"]["yaw_deadband"] == 0.01 == record["best"]["gains"]["yaw_deadband"]
+    assert am["improvement"] == pytest.approx(am["after"]["objective"] - am["before"]["objective"])
+    with pytest.raises(ValueError, match="no_such_gain"):
+        tune_analytic.main(["--out", str(out), "--amend", "no_such_gain=1"])
+    with pytest.raises(ValueError, match="not a number"):
+        tune_analytic.main(["--out", str(out), "--amend", "k_yaw=abc"])

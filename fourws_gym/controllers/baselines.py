@@ -188,12 +188,26 @@ class DualSpeedFeedforward(_ObsController):
         return cmd
 
 
+def deadband(e: np.ndarray, width: float) -> np.ndarray:
+    """A continuous deadband: 0 for abs(e) <= width, e itself for abs(e) >= 2 width, linear in
+    between (so that a large error is fed back in full, with no offset) [units of e].
+
+    :param e: the error
+    :param width: the deadband's half-width (0: e unchanged)
+    """
+    if width <= 0.0:
+        return e
+    return e * np.clip(np.abs(e) / width - 1.0, 0.0, 1.0)
+
+
 @dataclass(frozen=True)
 class AnalyticGains:
     """Gains of :class:`AnalyticFourWS` (defaults tuned on the training distribution by
     ``python -m agents.tune_analytic --episodes 1024 --limit-episodes 512``: random training
     episodes plus a limit-handling set of the same curriculum at large steering amplitudes;
-    its record is agents/results/analytic_tuning.json).
+    its record is agents/results/analytic_tuning.json); ``yaw_deadband`` is not searched but set
+    from the gyro's noise and recorded with ``--amend yaw_deadband=0.005`` (the record holds the
+    objective before and after).
     :meth:`v1` gives the first release's law and gains (for comparisons).
 
     :param k_yaw: front-overlay yaw-rate feedback [rad of road-wheel angle per rad/s]
@@ -217,6 +231,9 @@ class AnalyticGains:
         where the secant stiffness falls and zero sideslip needs in-phase rear steer); between:
         a blend
     :param yaw_moment_bandwidth: yaw-moment feedback I_z w (r_des - r) [rad/s]
+    :param yaw_deadband: the yaw-rate error fed back (steps 3 and 6) is zero below this and
+        the full error from twice this on, linear between [rad/s]; on a straight road the
+        estimate's noise then does not steer the car (set from the sensor noise, not tuned)
     :param front_gate: front utilization where the yaw moment starts to take over [-]
     :param threshold: |k| at the critical speeds of the feedforward
     """
@@ -235,6 +252,7 @@ class AnalyticGains:
     yaw_moment_bandwidth: float = 8.0
     front_gate: float = 0.0
     threshold: float = 0.05
+    yaw_deadband: float = 0.005
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -254,7 +272,7 @@ class AnalyticGains:
         return cls(
             k_yaw=2.0, k_yaw_rear=0.1, k_yaw_rear_4ws=0.0, k_beta_rate=0.1, k_beta=0.0, front_margin=0.7,
             rear_margin=1.2, rear_release=0.0, yaw_margin=0.95, ay_slack=50.0, ff_nonlinear=0.0,
-            yaw_moment_bandwidth=16.0, front_gate=0.0, threshold=0.05,
+            yaw_moment_bandwidth=16.0, front_gate=0.0, threshold=0.05, yaw_deadband=0.0,
         )
 
 
@@ -296,7 +314,11 @@ class AnalyticFourWS(DualSpeedFeedforward):
        than the road allows. With a saturated front (the overlay's +-3 deg cannot take the
        front slip back), the rear must help: delta_r -= k_yaw_rear_4ws (r_des - r_hat), in-phase
        rear steer when the car over-rotates, which loads the rear tires before they slide
-       (rear-only mode: delta_r -= k_yaw_rear (r_des - r_hat)).
+       (rear-only mode: delta_r -= k_yaw_rear (r_des - r_hat)). The error fed back (here and
+       in step 6) passes a continuous deadband of ``yaw_deadband`` (the gyro's noise, 0.005
+       rad/s): zero below it, the full error from twice it on. Without it the estimate's
+       noise (0.0032 rad/s) steers the car on a straight road: 0.21 deg/s of mean yaw rate
+       on the sedan, 0.28 on the 4WDEV, against 0.11 and 0.15 with it.
     4. Sideslip-rate feedback on the rear steer, delta_r += k_beta_rate (r_m - a_y,m / v) +
        k_beta (-beta_hat): beta' = a_y / v - r < 0 in a left turn means the car rotates faster
        than it turns (oversteer); in-phase rear steer raises the rear lateral force and
@@ -404,7 +426,7 @@ class AnalyticFourWS(DualSpeedFeedforward):
         w = mode_weight(v, self.v_low, self.v_high)
         dr_star = -b * r_des / v - self._ff_slips(r_des, v, mu, ax)[1]
         dr_star = np.where(dr_star * r_des < 0.0, dr_star * (1.0 - gate), dr_star)
-        e_r = r_des - r
+        e_r = deadband(r_des - r, g.yaw_deadband)
         k_r = (g.k_yaw_rear_4ws if with_overlay else g.k_yaw_rear) if yaw_feedback else 0.0
         dr = w * dr_star - k_r * e_r
         dr = dr - g.k_beta_rate * beta_rate - g.k_beta * beta
@@ -424,7 +446,7 @@ class AnalyticFourWS(DualSpeedFeedforward):
         dr, gate = self.rear_command(beta, r, v, dfd, r_des, beta_rate, mu, d["ax"], has_overlay)
         # 2. feedforward (front part): zero-sideslip model matching of r_des, mode-weighted;
         # 3. yaw-rate feedback on the overlay; 5. the front limit
-        e_r = r_des - r
+        e_r = deadband(r_des - r, g.yaw_deadband)
         df = dfd
         if has_overlay:
             w = mode_weight(v, self.v_low, self.v_high)
