@@ -143,8 +143,7 @@ def make_vec_env(
 
 
 def _residual_base(env: VectorEnv, kwargs: Mapping[str, Any], gains: Mapping[str, float] | None) -> Any:
-    from fourws_gym.config import build
-    from fourws_gym.controllers import AnalyticFourWS, AnalyticGains
+    from fourws_gym.controllers import AnalyticFourWS, recorded_gains
 
     actuators = kwargs.get("actuators", "front_rear")
     vehicle = kwargs.get("vehicle")
@@ -154,4 +153,4 @@ def _residual_base(env: VectorEnv, kwargs: Mapping[str, Any], gains: Mapping[str
         vehicle = vehicle[0]
     if vehicle is None:
         vehicle = "4wdev" if actuators == "front_rear_yaw" else "sedan"
-    return AnalyticFourWS(vehicle, actuators, build(AnalyticGains, gains, "residual_gains"))
+    return AnalyticFourWS(vehicle, actuators, recorded_gains(gains, "residual_gains"))

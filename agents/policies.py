@@ -246,14 +246,13 @@ def load_policy(
             "load it with agents.policies.load_agent and evaluate it on agent.make_env(...)"
         )
     if cfg.residual_scale > 0:
-        from fourws_gym.config import build
-        from fourws_gym.controllers import AnalyticFourWS, AnalyticGains
+        from fourws_gym.controllers import AnalyticFourWS, recorded_gains
         from fourws_gym.controllers.residual import ResidualPolicy
 
         base = AnalyticFourWS(
             vehicle or cfg.env_kwargs.get("vehicle") or "sedan",
             actuators or cfg.env_kwargs.get("actuators", "front_rear"),
-            build(AnalyticGains, cfg.residual_gains, "residual_gains"),
+            recorded_gains(cfg.residual_gains, "residual_gains"),
         )
         return ResidualPolicy(base, agent.policy, cfg.residual_scale)
     return agent.policy

@@ -179,3 +179,20 @@ def test_tune_analytic_amend_records_a_setting_before_and_after(tmp_path: Path) 
         tune_analytic.main(["--out", str(out), "--amend", "no_such_gain=1"])
     with pytest.raises(ValueError, match="not a number"):
         tune_analytic.main(["--out", str(out), "--amend", "k_yaw=abc"])
+
+
+def test_a_recorded_gain_set_that_predates_a_gain_keeps_the_law_it_was_made_with() -> None:
+    """A shipped agent's config.yaml written before yaw_deadband existed is read with the
+    deadband off (its base as trained), a new record with its own value, a bad key is an error."""
+    from fourws_gym.controllers import recorded_gains
+
+    old = {k: v for k, v in dataclasses.asdict(AnalyticGains()).items() if k != "yaw_deadband"}
+    assert recorded_gains(old).yaw_deadband == 0.0
+    assert recorded_gains({**old, "yaw_deadband": 0.01}).yaw_deadband == 0.01
+    assert recorded_gains(None) == AnalyticGains()
+    with pytest.raises(ValueError, match="k_yawww"):
+        recorded_gains({"k_yawww": 1.0}, "residual_gains")
+    from agents.policies import load_policy
+
+    gated = load_policy(ROOT / "agents" / "pretrained" / "es_residual_gated_sedan")
+    assert gated.base.gains.yaw_deadband == 0.0

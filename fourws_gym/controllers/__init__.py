@@ -8,6 +8,7 @@ from fourws_gym.controllers.baselines import (
     DualSpeedFeedforward,
     PassiveFWS,
     critical_speeds,
+    recorded_gains,
 )
 from fourws_gym.controllers.residual import ResidualPolicy
 
@@ -19,6 +20,7 @@ __all__ = [
     "ResidualPolicy",
     "TrackFollower",
     "critical_speeds",
+    "recorded_gains",
 ]
 
 

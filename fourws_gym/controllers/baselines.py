@@ -18,12 +18,13 @@ single observation (16,) or a batch (N, 16) from the vector env ((17,) with the 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
 
-from fourws_gym.config import check_choice, check_range
+from fourws_gym.config import build, check_choice, check_range
 from fourws_gym.params import VehicleParams, load_vehicle
 from fourws_gym.physics import layout as L
 from fourws_gym.physics.common import GRAVITY, alpha_sat_array, axle_loads_array, lateral_capacity_array
@@ -36,7 +37,9 @@ __all__ = [
     "DualSpeedFeedforward",
     "PassiveFWS",
     "critical_speeds",
+    "deadband",
     "mode_weight",
+    "recorded_gains",
 ]
 
 
@@ -186,6 +189,25 @@ class DualSpeedFeedforward(_ObsController):
         cmd = np.zeros(v.shape + (3,))
         cmd[..., L.A_REAR] = k * d["dfd"]
         return cmd
+
+
+# Fields added to AnalyticGains after a release, with the value that reproduces the law as it
+# was before them: a recorded gain set (a shipped agent's config.yaml) that lacks one is read
+# with this value, not with today's default, so that an old agent keeps its base.
+ADDED_GAINS: dict[str, float] = {"yaw_deadband": 0.0}
+
+
+def recorded_gains(gains: Mapping[str, float] | AnalyticGains | None, name: str = "gains") -> AnalyticGains:
+    """AnalyticGains from a record: None gives the defaults, a mapping its fields (unknown keys
+    are errors), where a field in :data:`ADDED_GAINS` that the record lacks takes the value it
+    had before it was added.
+
+    :param gains: None, an instance, or a mapping of the fields
+    :param name: the argument's name for error messages
+    """
+    if isinstance(gains, Mapping):
+        gains = {**{k: v for k, v in ADDED_GAINS.items() if k not in gains}, **gains}
+    return build(AnalyticGains, gains, name)
 
 
 def deadband(e: np.ndarray, width: float) -> np.ndarray:
