@@ -2,7 +2,7 @@ env_id: FourWS-v0
 algo: es
 total_timesteps: 300000000
 n_envs: 1
-seed: 0
+seed: 1
 torch_threads: 1
 vec_normalize: true
 checkpoint_interval: 50000
@@ -29,6 +29,7 @@ residual_gains:
   yaw_moment_bandwidth: 8.0
   front_gate: 0.0
   threshold: 0.05
+  yaw_deadband: 0.005
 policy: MlpPolicy
 env_kwargs:
   vehicle: sedan
