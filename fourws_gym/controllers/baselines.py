@@ -340,7 +340,7 @@ class AnalyticFourWS(DualSpeedFeedforward):
        in step 6) passes a continuous deadband of ``yaw_deadband`` (the gyro's noise, 0.005
        rad/s): zero below it, the full error from twice it on. Without it the estimate's
        noise (0.0032 rad/s) steers the car on a straight road: 0.21 deg/s of mean yaw rate
-       on the sedan, 0.28 on the 4WDEV, against 0.11 and 0.15 with it.
+       on the sedan, 0.28 on the 4WDEV, against 0.112 and 0.145 with it.
     4. Sideslip-rate feedback on the rear steer, delta_r += k_beta_rate (r_m - a_y,m / v) +
        k_beta (-beta_hat): beta' = a_y / v - r < 0 in a left turn means the car rotates faster
        than it turns (oversteer); in-phase rear steer raises the rear lateral force and
