@@ -50,7 +50,7 @@ from typing import Any
 
 import numpy as np
 
-from fourws_gym.controllers import AnalyticFourWS, AnalyticGains
+from fourws_gym.controllers import AnalyticFourWS, AnalyticGains, recorded_gains
 from fourws_gym.curriculum import Curriculum
 from fourws_gym.envs.vector_env import FourWSVectorEnv
 from fourws_gym.evaluation import rollout
@@ -173,8 +173,8 @@ def amend(path: Path, settings: list[str], argv: list[str]) -> None:
         except ValueError:
             raise ValueError(f"--amend {item!r}: value {value!r} is not a number") from None
     t0 = time.time()
-    # a gain the record predates takes START_GAINS' value (as it was when the record was made)
-    before_g = dataclasses.replace(START_GAINS, **record["best"]["gains"])
+    # a gain the record predates takes the value it had before it was added (ADDED_GAINS)
+    before_g = recorded_gains(record["best"]["gains"], f"{path}: best.gains")
     after_g = dataclasses.replace(before_g, **changes)
     envs = make_envs(record["episodes_per_configuration"], record["limit_episodes_per_configuration"])
     before, after = evaluate(before_g, envs), evaluate(after_g, envs)

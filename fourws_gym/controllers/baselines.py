@@ -211,8 +211,9 @@ def recorded_gains(gains: Mapping[str, float] | AnalyticGains | None, name: str 
 
 
 def deadband(e: np.ndarray, width: float) -> np.ndarray:
-    """A continuous deadband: 0 for abs(e) <= width, e itself for abs(e) >= 2 width, linear in
-    between (so that a large error is fed back in full, with no offset) [units of e].
+    """A continuous deadband: 0 for abs(e) <= width, e itself for abs(e) >= 2 width, and between
+    e times a gain that rises linearly from 0 to 1 (so that a large error is fed back in full,
+    with no offset) [units of e].
 
     :param e: the error
     :param width: the deadband's half-width (0: e unchanged)
@@ -254,7 +255,7 @@ class AnalyticGains:
         a blend
     :param yaw_moment_bandwidth: yaw-moment feedback I_z w (r_des - r) [rad/s]
     :param yaw_deadband: the yaw-rate error fed back (steps 3 and 6) is zero below this and
-        the full error from twice this on, linear between [rad/s]; on a straight road the
+        the full error from twice this on, a gain rising linearly between [rad/s]; on a straight road the
         estimate's noise then does not steer the car (set from the sensor noise, not tuned)
     :param front_gate: front utilization where the yaw moment starts to take over [-]
     :param threshold: |k| at the critical speeds of the feedforward
