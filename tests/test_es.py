@@ -201,6 +201,55 @@ def test_heldout_comparison_is_paired(tmp_path: Path) -> None:
     assert r["agent"] == r["AnalyticFourWS"]
 
 
+def test_heldout_select_ranks_by_the_training_objective(tmp_path: Path) -> None:
+    """agents.heldout --select: each agent's objective per vehicle is compare()'s, the mean
+    over the vehicles orders them best first, and the zero residual scores the baseline's
+    objective exactly."""
+    from agents.heldout import compare, select
+    from agents.heldout import main as heldout_main
+    from agents.train import write_config
+
+    cfg = load_config(write(tmp_path, TINY_ES))
+    dirs = []
+    for name, scale in (("zero", 0.0), ("random", 1.0)):
+        d = tmp_path / name
+        d.mkdir()
+        write_config(cfg, d)
+        theta = init_theta(np.random.default_rng(1), 16, 4, 2)
+        theta = theta + scale * np.random.default_rng(2).standard_normal(theta.shape)
+        MLPResidual(theta, 4, np.zeros(16), np.ones(16), 2).save(d)
+        dirs.append(d)
+    vehicles = ["sedan", "4wdev"]
+    ranked = select(dirs, vehicles, episodes=8)
+    by_name = {Path(r["agent"]).name: r for r in ranked}
+    for d in dirs:
+        for v in vehicles:
+            assert by_name[d.name]["objective"][v] == compare(d, v, episodes=8)["agent"]["objective"]
+        assert by_name[d.name]["mean_objective"] == pytest.approx(np.mean(list(by_name[d.name]["objective"].values())))
+    assert by_name["zero"]["objective"] == by_name["zero"]["AnalyticFourWS"]
+    assert by_name["random"]["objective"] != by_name["zero"]["objective"]  # the residual acts
+    assert ranked[0]["mean_objective"] > ranked[1]["mean_objective"]
+    assert heldout_main(["--select", *map(str, dirs), "--episodes", "8", "--vehicle", "sedan", "--vehicle", "4wdev",
+                         "--json", str(tmp_path / "r.json")]) == 0
+    assert json.loads((tmp_path / "r.json").read_text())[0]["agent"] == ranked[0]["agent"]
+    with pytest.raises(SystemExit):
+        heldout_main(["--episodes", "8"])
+
+
+def test_episode_objective_is_the_fitness_terms() -> None:
+    """reward per step - 2 x share of steps outside - 1 x spun, per episode, on a made-up rollout."""
+    from types import SimpleNamespace
+
+    from agents.heldout import episode_objective
+
+    reward = np.array([[0.0, 0.0], [1.0, 2.0], [1.0, 2.0], [1.0, 0.0]])  # step 0 is the reset row
+    cost = np.array([[1.0, 1.0], [0.0, 1.0], [1.0, 0.0], [0.0, 1.0]])
+    roll = SimpleNamespace(reward=reward, length=np.array([3, 2]), terminated=np.array([False, True]),
+                           data={"cost": cost})
+    # episode 0: 3 steps, reward 1/step, 1 of 3 outside; episode 1: 2 steps, reward 2/step, 1 of 2 outside, spun
+    np.testing.assert_allclose(episode_objective(roll), [1.0 - 2.0 / 3.0, 2.0 - 1.0 - 1.0])
+
+
 def test_ignored_observation_does_not_reach_the_residual(tmp_path: Path) -> None:
     """``ignore_observations: [beta_hat]``: the trained residual is the same whatever beta_hat
     is, and still depends on the observations it sees."""
