@@ -107,8 +107,8 @@ def tuning_set(vehicle: fw.VehicleParams, n: int = 24, seed: int = 0) -> list[M.
 
 
 class _ThetaRecorder:
-    """PassiveFWS that also records the EKF's theta of every sub-env at every step (the
-    filter state after v_x is not in ``info``)."""
+    """PassiveFWS that also records the EKF's theta of every sub-env at every step
+    (:attr:`~fourws_gym.FourWSVectorEnv.filter_state`: theta is not in ``info``)."""
 
     def __init__(self, policy: Any, env: fw.FourWSVectorEnv) -> None:
         self.policy = policy
@@ -116,8 +116,7 @@ class _ThetaRecorder:
         self.theta: list[np.ndarray] = []
 
     def predict(self, obs: np.ndarray, **kwargs: Any) -> tuple[np.ndarray, Any]:
-        xh = self.env.core.xh
-        self.theta.append(xh[:, 3].copy() if xh.shape[1] > 3 else np.ones(xh.shape[0]))
+        self.theta.append(self.env.filter_state[:, 3])
         return self.policy.predict(obs, **kwargs)  # type: ignore[no-any-return]
 
 

@@ -383,3 +383,26 @@ def test_ay_innovation_is_the_low_passed_ekf_innovation_and_flags_a_friction_dro
     before = np.abs(filt_a[(t_a > 0.5) & (t_a < t_jump)]).max(axis=0)
     after = np.abs(filt_a[(t_a >= t_jump) & (t_a < t_jump + 0.2)]).max(axis=0)
     assert np.all(after > 3.0 * before), (before, after)
+
+
+def test_filter_state_is_a_copy_of_the_ekf_estimate_matching_the_observation() -> None:
+    """``FourWSVectorEnv.filter_state``: (N, 4) [beta_hat, r_hat, v_x_hat, theta_hat]; its beta_hat
+    and r_hat are the observation's, v_x_hat is info's, theta_hat stays in the filter's range, and writing to
+    the copy changes nothing in the env."""
+    from fourws_gym.params import load_vehicle
+    from fourws_gym.physics.ekf import THETA_MAX, THETA_MIN
+    from fourws_gym.spec import decode_observation
+
+    env = FourWSVectorEnv(3, vehicle="sedan", scenario="iso7401_step")
+    obs, _ = env.reset(seed=4)
+    for _ in range(150):
+        obs, _, _, _, info = env.step(np.zeros((3, 2)))
+    xh = env.filter_state
+    assert xh.shape == (3, 4)
+    dec = decode_observation(obs, load_vehicle("sedan"))
+    np.testing.assert_allclose(xh[:, 0], dec["beta_hat"], rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(xh[:, 1], dec["yaw_rate_hat"], rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(xh[:, 2], info["vx_hat"], rtol=1e-12)
+    assert np.all(xh[:, 2] > 10.0) and np.all((xh[:, 3] >= THETA_MIN) & (xh[:, 3] <= THETA_MAX))
+    xh[:] = np.nan
+    assert np.all(np.isfinite(env.filter_state))

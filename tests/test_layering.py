@@ -102,3 +102,11 @@ def test_agents_scripts_use_public_names_only(path: Path) -> None:
         assert not mod.startswith(("fourws_gym.task.kernel", "fourws_gym.instrumented")), (
             f"{path.name} imports the kernel module {mod}"
         )
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "agents").glob("*.py")), ids=lambda p: p.name)
+def test_agents_scripts_do_not_read_a_cores_arrays(path: Path) -> None:
+    """No ``<env>.core`` attribute in agents/: the task core's arrays are the env's internals
+    (what scripts need of them is public on the env, e.g. ``FourWSVectorEnv.filter_state``)."""
+    bad = [n.lineno for n in ast.walk(ast.parse(path.read_text())) if isinstance(n, ast.Attribute) and n.attr == "core"]
+    assert not bad, f"{path.name} reads .core on lines {bad}"

@@ -135,6 +135,15 @@ class FourWSVectorEnv(VectorEnv):
             [core.curriculum.episode_duration if m is None else m.duration for m in core.maneuvers], dtype=np.float64
         )
 
+    @property
+    def filter_state(self) -> np.ndarray:
+        """The ECU's EKF estimate of every sub-env after the last step, a copy of shape (N, 4):
+        columns [beta_hat [rad], r_hat [rad/s], v_x_hat [m/s], theta_hat [-]] (theta: the
+        cornering-stiffness scale, 1 = the nominal vehicle; :mod:`fourws_gym.physics.ekf`).
+        The first three are also in ``info`` (``beta_hat``, ``yaw_rate_hat``, ``vx_hat``);
+        theta_hat is only here."""
+        return np.array(self.core.xh, dtype=np.float64, copy=True)
+
     def get_state(self) -> dict[str, Any]:
         """The env's complete running state (the task core's arrays, autoreset flags, the
         seeding generator): with :meth:`set_state` an env built with the same arguments
