@@ -383,7 +383,7 @@ def main(argv: list[str] | None = None) -> int:
     goals = {a: {veh: evaluate_goals(a, veh, roles[veh], table, labels) for veh in vehicles} for a in agent_names}
     drops = [s for s in labels if s in FRICTION_DROP_SCENARIOS]
     bgoals = {veh: baseline_goals(veh, table, labels, drops) for veh in vehicles}
-    sis = {}
+    sis: dict[str, dict[str, Any]] = {}
     for label, (veh, _) in vehicles.items():
         try:
             r = slowly_increasing_steer(veh)
@@ -428,15 +428,15 @@ def main(argv: list[str] | None = None) -> int:
     (out / "results.json").write_text(json.dumps(_clean(results), indent=1, default=_json_default))
     report = write_report(out, results, table, figures, demo_md, track_md)
     print(f"wrote {report} and {out / 'results.json'} in {time.time() - t0:.0f} s")
-    for veh, bg in bgoals.items():
+    for vname, bg in bgoals.items():
         print(
-            f"  AnalyticFourWS on {veh}: baseline goals {'met' if bg['pass'] else 'not met'} "
+            f"  AnalyticFourWS on {vname}: baseline goals {'met' if bg['pass'] else 'not met'} "
             f"({sum(r['pass'] for r in bg['rows'])}/{len(bg['rows'])} cases)"
         )
     for a, per_veh in goals.items():
-        for veh, crits in per_veh.items():
+        for vname, crits in per_veh.items():
             met = sum(c["pass"] for c in crits.values())
-            print(f"  {a} on {veh}: {met}/{len(crits)} goal criteria met")
+            print(f"  {a} on {vname}: {met}/{len(crits)} goal criteria met")
     return 0
 
 

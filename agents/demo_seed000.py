@@ -38,7 +38,7 @@ CASES = (
     ("sedan_wet", "sedan", "seed000_wet"),
     ("4wdev_mu0.5", "4wdev", "seed000_wet"),
 )
-CONTROLLERS = {"FWS (PassiveFWS)": PassiveFWS, "4WS (AnalyticFourWS)": AnalyticFourWS,
+CONTROLLERS: dict[str, Any] = {"FWS (PassiveFWS)": PassiveFWS, "4WS (AnalyticFourWS)": AnalyticFourWS,
                "4WS feedforward only (DualSpeedFeedforward)": DualSpeedFeedforward}
 FWS, FOURWS = "FWS (PassiveFWS)", "4WS (AnalyticFourWS)"
 

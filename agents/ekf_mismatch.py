@@ -117,7 +117,7 @@ class _ThetaRecorder:
 
     def predict(self, obs: np.ndarray, **kwargs: Any) -> tuple[np.ndarray, Any]:
         self.theta.append(self.env.filter_state[:, 3])
-        return self.policy.predict(obs, **kwargs)  # type: ignore[no-any-return]
+        return self.policy.predict(obs, **kwargs)
 
 
 def scaled_plant(vehicle: fw.VehicleParams, factor: float) -> fw.VehicleParams:
@@ -135,7 +135,7 @@ def run_set(
     vehicle: fw.VehicleParams,
     factor: float,
     seeds: range,
-    ekf: object = None,
+    ekf: fw.EKFParams | None = None,
     friction: str = "true",
     maneuvers: list[M.Maneuver] | None = None,
 ) -> dict[str, dict[str, list[float]]]:
@@ -169,7 +169,7 @@ def beta_rmse(
     vehicle: fw.VehicleParams,
     factor: float,
     seeds: range,
-    ekf: object = None,
+    ekf: fw.EKFParams | None = None,
     friction: str = "true",
     maneuvers: list[M.Maneuver] | None = None,
 ) -> dict[str, float]:

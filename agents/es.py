@@ -429,8 +429,10 @@ def _schedule(start: float, end: float | None, frac: float) -> float:
 def _save_state(path: Path, state: dict[str, Any]) -> None:
     """Atomic: a kill during the write leaves the previous state file."""
     tmp = path.with_name("es_state.tmp.npz")
-    np.savez(tmp, **{k: (np.asarray(json.dumps(v)) if isinstance(v, dict | list) else np.asarray(v))
-                     for k, v in state.items()})
+    arrays: dict[str, Any] = {
+        k: (np.asarray(json.dumps(v)) if isinstance(v, dict | list) else np.asarray(v)) for k, v in state.items()
+    }
+    np.savez(tmp, **arrays)
     os.replace(tmp, path)
 
 

@@ -160,11 +160,13 @@ def run_config(rng: np.random.Generator, n: int, steps: int) -> dict[str, Any]:
     except ValueError as exc:
         return {"outcome": "refused", "reason": str(exc), "steps": 0, "config": desc}
     kind = str(rng.choice(["uniform", "bang", "out_of_range", "zero", "sine"]))
+    shape = env.action_space.shape
+    assert shape is not None  # a Box
     done = 0
     try:
         obs, info = env.reset(seed=int(rng.integers(0, 2**40)))
         for k in range(steps):
-            obs, r, te, tr, info = env.step(_actions(rng, kind, k, env.action_space.shape))
+            obs, r, te, tr, info = env.step(_actions(rng, kind, k, shape))
             bad = [key for key, v in info.items() if isinstance(v, np.ndarray) and v.dtype.kind == "f"
                    and not np.all(np.isfinite(v))]
             if not (np.all(np.isfinite(obs)) and np.all(np.isfinite(r))) or bad:

@@ -94,7 +94,7 @@ def select(agents: list[str | Path], vehicles: list[str], episodes: int = 256) -
     """Each agent's training objective on the held-out episodes of each vehicle and its mean
     over the vehicles, best first (ties: the earlier agent). The baseline's is the same for
     every agent on a vehicle; it is reported under ``AnalyticFourWS``."""
-    rows = []
+    rows: list[dict[str, Any]] = []
     for k, path in enumerate(agents):
         per = [compare(path, v, episodes) for v in vehicles]
         rows.append({

@@ -61,6 +61,7 @@ class NormalizedPolicy:
     def __init__(self, model: Any, normalization: dict[str, Any] | None, name: str = "agent") -> None:
         self.model = model
         self.name = name
+        self._mean: np.ndarray | None
         if normalization is not None:
             self._mean = np.asarray(normalization["mean"], dtype=np.float32)
             self._std = np.sqrt(np.asarray(normalization["var"], dtype=np.float32) + normalization["epsilon"])
@@ -209,7 +210,7 @@ def load_agent(path: str | Path, symmetric: bool | None = None, name: str | None
     from stable_baselines3 import PPO, SAC
 
     model_path, norm_path, algo, config = _find_model(path)
-    cls = {"ppo": PPO, "sac": SAC}[algo]
+    cls: Any = {"ppo": PPO, "sac": SAC}[algo]
     model = cls.load(model_path, device="cpu")
     norm = json.loads(norm_path.read_text()) if norm_path else None
     policy = NormalizedPolicy(model, norm, name or model_path.parent.name)

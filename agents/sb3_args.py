@@ -258,8 +258,8 @@ class SACArgs(_Common):
 
 def parse_algo_kwargs(algo: str, data: dict[str, Any], n_envs: int, where: str) -> PPOArgs | SACArgs:
     """Validate ``algo_kwargs`` of ``algo`` ("ppo" or "sac"); ``ValueError`` naming the key."""
-    cls = PPOArgs if algo == "ppo" else SACArgs
-    args = from_dict(cls, data, f"{where}: algo_kwargs")
+    cls: type[PPOArgs] | type[SACArgs] = PPOArgs if algo == "ppo" else SACArgs
+    args: PPOArgs | SACArgs = from_dict(cls, data, f"{where}: algo_kwargs")
     try:
         args.check_with(n_envs)
     except ValueError as exc:

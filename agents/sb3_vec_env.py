@@ -48,7 +48,7 @@ class Sb3VecEnv(VecEnv):
         self.info_keys = None if info_keys is None else tuple(info_keys)
         self.render_mode = None
 
-    def seed(self, seed: int | None = None) -> Sequence[int | None]:  # type: ignore[override]
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
         if seed is not None:
             self._seed = int(seed)
             self._seeded = False

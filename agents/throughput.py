@@ -21,6 +21,7 @@ import os
 import statistics
 import time
 from collections.abc import Callable
+from typing import Any
 
 import gymnasium as gym
 import highway_env  # noqa: F401  (registers lane-keeping-v0)
@@ -86,7 +87,7 @@ def physics_rate(n: int, repeats: int, min_time: float) -> float:
     return _median_rate(run, repeats, min_time)
 
 
-def single_env_rate(env_id: str, repeats: int, min_time: float, **kwargs: object) -> float:
+def single_env_rate(env_id: str, repeats: int, min_time: float, **kwargs: Any) -> float:
     env = gym.make(env_id, **kwargs)
     env.reset(seed=0)
     env.action_space.seed(0)

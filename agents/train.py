@@ -369,7 +369,8 @@ def validate(model: Any, env: Any, cfg: TrainConfig) -> dict[str, float]:
 
     norm = None
     if isinstance(env, VecNormalize):
-        norm = {"mean": env.obs_rms.mean, "var": env.obs_rms.var, "clip_obs": env.clip_obs, "epsilon": env.epsilon}
+        rms: Any = env.obs_rms  # a RunningMeanStd (a dict only for Dict observation spaces)
+        norm = {"mean": rms.mean, "var": rms.var, "clip_obs": env.clip_obs, "epsilon": env.epsilon}
     return validate_policy(NormalizedPolicy(model, norm), cfg, symmetric=cfg.symmetric)
 
 

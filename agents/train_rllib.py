@@ -193,9 +193,9 @@ class RLlibTrainConfig:
             # a private deep copy in plain Python types (numpy scalars of Tune samples
             # included), so the config writes as YAML and no caller's dict aliases it
             object.__setattr__(self, name, _plain(value))
-        for bad in ("num_envs", "render_mode"):
-            if bad in self.env_kwargs:
-                raise ValueError(f"env_kwargs.{bad} is set by the trainer, remove it")
+        for reserved in ("num_envs", "render_mode"):
+            if reserved in self.env_kwargs:
+                raise ValueError(f"env_kwargs.{reserved} is set by the trainer, remove it")
         self._check_model()
 
     def _check_model(self) -> None:
