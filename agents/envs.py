@@ -100,7 +100,9 @@ def make_vec_env(
 
     :param num_envs: sub-envs
     :param env_kwargs: FourWS-v0 arguments; ``vehicle`` and ``scenario`` may be lists of
-        ``num_envs`` entries
+        ``num_envs`` entries; a shorter ``vehicle`` list is cycled (sub-env i drives entry
+        i % len: a curriculum over nominal vehicles, each sub-env's residual base built for
+        its own vehicle)
     :param wrappers: user wrappers, applied in order (single-env ones before vector ones)
     :param reward: the reward (None: the default StabilityReward with ``env_kwargs``'s weights)
     :param residual_scale: > 0: a residual agent on top of AnalyticFourWS
@@ -115,6 +117,12 @@ def make_vec_env(
                 raise ValueError("single-env wrappers must come before vector wrappers in `wrappers`")
             n_single += 1
     kwargs = dict(env_kwargs)
+    veh = kwargs.get("vehicle")
+    if isinstance(veh, list | tuple):
+        if not veh:
+            raise ValueError("env_kwargs.vehicle is an empty list: give a vehicle or a list of them")
+        if len(veh) != num_envs:
+            kwargs["vehicle"] = [veh[i % len(veh)] for i in range(num_envs)]
     rew = build_reward(reward)
     if rew is not None:
         kwargs["reward"] = rew
@@ -143,14 +151,18 @@ def make_vec_env(
 
 
 def _residual_base(env: VectorEnv, kwargs: Mapping[str, Any], gains: Mapping[str, float] | None) -> Any:
-    from fourws_gym.controllers import AnalyticFourWS, recorded_gains
+    from fourws_gym.controllers import AnalyticFourWS, GroupedPolicy, recorded_gains
 
     actuators = kwargs.get("actuators", "front_rear")
+    g = recorded_gains(gains, "residual_gains")
     vehicle = kwargs.get("vehicle")
     if isinstance(vehicle, list | tuple):
-        if len({str(v) for v in vehicle}) > 1:
-            raise ValueError("a residual agent's env needs one vehicle for all sub-envs (its base controller's)")
+        keys = [v if isinstance(v, str) else repr(v) for v in vehicle]
+        distinct = list(dict.fromkeys(keys))
+        if len(distinct) > 1:  # one AnalyticFourWS per nominal vehicle, each on its own sub-envs
+            first = [vehicle[keys.index(k)] for k in distinct]
+            return GroupedPolicy([AnalyticFourWS(v, actuators, g) for v in first], [distinct.index(k) for k in keys])
         vehicle = vehicle[0]
     if vehicle is None:
         vehicle = "4wdev" if actuators == "front_rear_yaw" else "sedan"
-    return AnalyticFourWS(vehicle, actuators, recorded_gains(gains, "residual_gains"))
+    return AnalyticFourWS(vehicle, actuators, g)

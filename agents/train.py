@@ -122,11 +122,37 @@ class TrainConfig:
         check_range("residual_scale", self.residual_scale, 0.0, 2.0)
         if self.policy not in ("MlpPolicy",):
             raise ValueError(f"policy={self.policy!r} is not valid; valid: ['MlpPolicy']")
-        for k in ("vehicle", "scenario"):
-            if isinstance(self.env_kwargs.get(k), list):
-                raise ValueError(f"env_kwargs.{k}: training takes one {k}, not a list")
+        if isinstance(self.env_kwargs.get("scenario"), list):
+            raise ValueError("env_kwargs.scenario: training takes one scenario, not a list")
+        vehicles = self.env_kwargs.get("vehicle")
+        if isinstance(vehicles, list):
+            self._check_vehicle_list(vehicles)
         if "reward" in self.env_kwargs:
             raise ValueError("env_kwargs.reward: give a custom reward as the top-level `reward` key")
+
+
+    def _check_vehicle_list(self, vehicles: list[Any]) -> None:
+        """``env_kwargs.vehicle`` as a list: nominal vehicles cycled over the sub-envs (each
+        loads; for ES every member's episode k drives the same vehicle, so ``episodes`` is a
+        multiple of their number)."""
+        from fourws_gym.params import load_vehicle
+
+        if not vehicles:
+            raise ValueError("env_kwargs.vehicle is an empty list: give a vehicle or a list of them")
+        for k, v in enumerate(vehicles):
+            try:
+                load_vehicle(v)
+            except (ValueError, OSError, TypeError) as exc:
+                raise ValueError(f"env_kwargs.vehicle[{k}]={v!r}: {exc}") from exc
+        if self.algo == "es":
+            from agents.es import settings
+
+            episodes = settings(self.algo_kwargs).episodes
+            if episodes % len(vehicles):
+                raise ValueError(
+                    f"env_kwargs.vehicle lists {len(vehicles)} vehicles: algo_kwargs.episodes={episodes} must be "
+                    f"a multiple of {len(vehicles)} (every member drives each vehicle on the same episodes)"
+                )
 
 
 def _algo_class(algo: str) -> Any:

@@ -196,3 +196,26 @@ def test_a_recorded_gain_set_that_predates_a_gain_keeps_the_law_it_was_made_with
 
     gated = load_policy(ROOT / "agents" / "pretrained" / "es_residual_gated_sedan")
     assert gated.base.gains.yaw_deadband == 0.0
+
+
+def test_grouped_policy_sends_each_sub_env_to_its_own_controller() -> None:
+    """GroupedPolicy: row i gets policies[groups[i]]'s action on row i, whatever the others
+    are; bad groups and a wrong batch size are refused."""
+    from fourws_gym.controllers import GroupedPolicy
+
+    sedan, ev = AnalyticFourWS("sedan"), AnalyticFourWS("4wdev")
+    env = FourWSVectorEnv(6, vehicle="sedan", scenario="random")
+    obs, _ = env.reset(seed=3)
+    for _ in range(120):
+        obs, *_ = env.step(sedan.predict(obs)[0])
+    groups = [1, 0, 0, 1, 1, 0]
+    a, _ = GroupedPolicy([sedan, ev], groups).predict(obs)
+    want = np.where(np.array(groups)[:, None] == 0, sedan.predict(obs)[0], ev.predict(obs)[0])
+    np.testing.assert_array_equal(a, want)
+    assert not np.array_equal(sedan.predict(obs)[0], ev.predict(obs)[0])  # the two differ here
+    with pytest.raises(ValueError, match="allowed 0..1"):
+        GroupedPolicy([sedan, ev], [0, 2])
+    with pytest.raises(ValueError, match="non-empty"):
+        GroupedPolicy([sedan], [])
+    with pytest.raises(ValueError, match="one row per sub-env"):
+        GroupedPolicy([sedan, ev], groups).predict(obs[:4])

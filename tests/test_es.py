@@ -369,3 +369,41 @@ def test_es_trains_on_the_innovation_observation(tmp_path: Path) -> None:
     assert policy.gate is not None and len(policy.gate) == 6 and len(policy.mu) == 17
     with pytest.raises(ValueError, match="trained on 17"):
         policy.predict(np.zeros((2, 16), np.float32))
+
+
+def test_vehicle_list_is_cycled_and_each_sub_env_drives_its_own_base(tmp_path: Path) -> None:
+    """env_kwargs.vehicle as a list: sub-env i drives vehicle[i % len] with AnalyticFourWS built
+    for that vehicle, so a zero residual on sub-env 1 (the 4WDEV) is exactly AnalyticFourWS on
+    the 4WDEV's own env with the same seed."""
+    from agents.train import make_env
+    from fourws_gym.evaluation import rollout
+
+    env_kwargs = {**TINY_ES["env_kwargs"], "vehicle": ["sedan", "4wdev"]}
+    cfg = load_config(write(tmp_path, {**TINY_ES, "env_kwargs": env_kwargs}))
+    env = make_env(cfg, 4)
+    seeds = [11, 12, 13, 14]
+    obs, _ = env.reset(seed=seeds)
+    beta = []
+    for _ in range(400):
+        obs, _, term, trunc, info = env.step(np.zeros((4, 2), dtype=np.float32))
+        beta.append(info["beta"].copy())
+        if (term | trunc).any():
+            break
+    beta = np.array(beta)
+    for i, veh in ((1, "4wdev"), (2, "sedan")):
+        ref_env = FourWSVectorEnv(1, vehicle=veh, scenario="random", randomize_vehicle=True, observe_innovation=True)
+        roll = rollout(AnalyticFourWS(veh, "front_rear"), ref_env, seed=[seeds[i]])
+        ref = roll.data["beta"][1 : len(beta) + 1, 0]
+        np.testing.assert_array_equal(beta[: len(ref), i], ref)
+
+
+@pytest.mark.parametrize(
+    ("vehicle", "episodes", "match"),
+    [([], 2, "empty list"), (["sedan", "no_such_car.yaml"], 2, r"vehicle\[1\]"), (["sedan", "4wdev", "sedan"], 2,
+                                                                               "multiple of 3")],
+)
+def test_vehicle_list_errors(tmp_path: Path, vehicle: list, episodes: int, match: str) -> None:  # type: ignore[type-arg]
+    cfg = {**TINY_ES, "env_kwargs": {**TINY_ES["env_kwargs"], "vehicle": vehicle},
+           "algo_kwargs": {**TINY_ES["algo_kwargs"], "episodes": episodes}}
+    with pytest.raises(ValueError, match=match):
+        load_config(write(tmp_path, cfg))

@@ -10,12 +10,14 @@ from fourws_gym.controllers.baselines import (
     critical_speeds,
     recorded_gains,
 )
+from fourws_gym.controllers.grouped import GroupedPolicy
 from fourws_gym.controllers.residual import ResidualPolicy
 
 __all__ = [
     "AnalyticFourWS",
     "AnalyticGains",
     "DualSpeedFeedforward",
+    "GroupedPolicy",
     "PassiveFWS",
     "ResidualPolicy",
     "TrackFollower",
