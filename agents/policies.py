@@ -234,7 +234,7 @@ def load_policy(
         the training config says)
     :param name: label (default: the directory name)
     :param vehicle: residual agents: the vehicle their AnalyticFourWS base is built for
-        (default: the training vehicle)
+        (default: the training vehicle; the first of them for a curriculum over vehicles)
     :param actuators: residual agents: the actuator mode of that base (default: training's)
     """
     agent = load_agent(path, symmetric, name)
@@ -250,8 +250,11 @@ def load_policy(
         from fourws_gym.controllers import AnalyticFourWS, recorded_gains
         from fourws_gym.controllers.residual import ResidualPolicy
 
+        trained = cfg.env_kwargs.get("vehicle") or "sedan"
+        if isinstance(trained, list):  # a curriculum over nominal vehicles: the first is the default
+            trained = trained[0]
         base = AnalyticFourWS(
-            vehicle or cfg.env_kwargs.get("vehicle") or "sedan",
+            vehicle or trained,
             actuators or cfg.env_kwargs.get("actuators", "front_rear"),
             recorded_gains(cfg.residual_gains, "residual_gains"),
         )

@@ -72,10 +72,12 @@ def ship(run: Path, name: str, which: str = "final", also: list[Path] | None = N
     else:
         at = int(json.loads((src / "state.json").read_text())["num_timesteps"])
         shipped = next(r for r in rows if int(r["timesteps"]) == at)
+    veh_cfg = cfg["env_kwargs"].get("vehicle", "sedan")
+    trained = [str(v) for v in veh_cfg] if isinstance(veh_cfg, list) else [str(veh_cfg)]
     lines = [
         f"# {name}",
         "",
-        f"`{cfg['algo']}` on FourWS-v0 ({cfg['env_kwargs'].get('vehicle', 'sedan')}, "
+        f"`{cfg['algo']}` on FourWS-v0 ({', '.join(trained)}, "
         f"{cfg['env_kwargs'].get('actuators', 'front_rear')}, random curriculum with plant randomization)"
         + (f", a residual on AnalyticFourWS: applied action = clip(analytic + {cfg['residual_scale']} x agent, -1, 1)"
            if cfg.get("residual_scale", 0) > 0 else "")
@@ -137,7 +139,8 @@ def ship(run: Path, name: str, which: str = "final", also: list[Path] | None = N
             f"## Held-out training episodes (`python -m agents.heldout agents/pretrained/{name}`)",
             "",
             f"{heldout} random-curriculum episodes with plant randomization (seeds 30000+), the same for the agent "
-            "and AnalyticFourWS; reward / time outside S_c / spin-outs / yaw RMSE:",
+            "and AnalyticFourWS; reward / time outside S_c / spin-outs / yaw RMSE / training objective "
+            "(reward - 2 x share outside - 1 x spun, per episode: `agents.heldout`):",
             "",
             "| vehicle | agent | AnalyticFourWS | reward difference (paired) |",
             "|---|---|---|---|",
@@ -145,7 +148,7 @@ def ship(run: Path, name: str, which: str = "final", also: list[Path] | None = N
         for veh in ("sedan", "4wdev"):
             r = compare(dst, veh, heldout)
             lines.append(
-                f"| {veh}{'' if veh == cfg['env_kwargs'].get('vehicle', 'sedan') else ' (never trained on)'} | "
+                f"| {veh}{'' if veh in trained else ' (never trained on)'} | "
                 f"{cell(r['agent'])} | {cell(r['AnalyticFourWS'])} | "
                 f"{r['reward_difference']:+.4f} +- {r['reward_difference_se']:.4f} |"
             )
