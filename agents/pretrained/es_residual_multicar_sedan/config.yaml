@@ -2,7 +2,7 @@ env_id: FourWS-v0
 algo: es
 total_timesteps: 300000000
 n_envs: 1
-seed: 0
+seed: 1
 torch_threads: 1
 vec_normalize: true
 checkpoint_interval: 50000
