@@ -121,7 +121,11 @@ def make_vec_env(
     if isinstance(veh, list | tuple):
         if not veh:
             raise ValueError("env_kwargs.vehicle is an empty list: give a vehicle or a list of them")
-        if len(veh) != num_envs:
+        if len(veh) > num_envs:
+            raise ValueError(
+                f"env_kwargs.vehicle lists {len(veh)} vehicles for {num_envs} sub-envs: at most one per sub-env"
+            )
+        if len(veh) < num_envs:
             kwargs["vehicle"] = [veh[i % len(veh)] for i in range(num_envs)]
     rew = build_reward(reward)
     if rew is not None:

@@ -130,7 +130,6 @@ class TrainConfig:
         if "reward" in self.env_kwargs:
             raise ValueError("env_kwargs.reward: give a custom reward as the top-level `reward` key")
 
-
     def _check_vehicle_list(self, vehicles: list[Any]) -> None:
         """``env_kwargs.vehicle`` as a list: nominal vehicles cycled over the sub-envs (each
         loads; for ES every member's episode k drives the same vehicle, so ``episodes`` is a
@@ -144,10 +143,25 @@ class TrainConfig:
                 load_vehicle(v)
             except (ValueError, OSError, TypeError) as exc:
                 raise ValueError(f"env_kwargs.vehicle[{k}]={v!r}: {exc}") from exc
+        if self.eval_episodes * len(self.eval_seeds) < len(vehicles):
+            raise ValueError(
+                f"env_kwargs.vehicle lists {len(vehicles)} vehicles: eval_episodes x len(eval_seeds) = "
+                f"{self.eval_episodes * len(self.eval_seeds)} validation episodes must be at least that"
+            )
+        if self.algo != "es" and self.n_envs < len(vehicles):
+            raise ValueError(
+                f"env_kwargs.vehicle lists {len(vehicles)} vehicles: n_envs={self.n_envs} must be at least that"
+            )
         if self.algo == "es":
             from agents.es import settings
 
-            episodes = settings(self.algo_kwargs).episodes
+            es = settings(self.algo_kwargs)
+            episodes = es.episodes
+            if es.stats_episodes < len(vehicles):
+                raise ValueError(
+                    f"env_kwargs.vehicle lists {len(vehicles)} vehicles: algo_kwargs.stats_episodes="
+                    f"{es.stats_episodes} must be at least that"
+                )
             if episodes % len(vehicles):
                 raise ValueError(
                     f"env_kwargs.vehicle lists {len(vehicles)} vehicles: algo_kwargs.episodes={episodes} must be "
@@ -208,9 +222,11 @@ def _check_env(cfg: TrainConfig, where: str) -> None:
 
     if "render_mode" in cfg.env_kwargs:
         raise ValueError(f"{where}: env_kwargs.render_mode is not allowed in training")
+    veh = cfg.env_kwargs.get("vehicle")
+    n = len(veh) if isinstance(veh, list) and veh else 1  # one sub-env per listed vehicle: each base is built
     try:
         env = make_vec_env(
-            1, cfg.env_kwargs, cfg.wrappers, cfg.reward, cfg.residual_scale, residual_gains=cfg.residual_gains
+            n, cfg.env_kwargs, cfg.wrappers, cfg.reward, cfg.residual_scale, residual_gains=cfg.residual_gains
         )
     except (TypeError, ValueError) as exc:
         what = "env_kwargs" if not (cfg.reward or cfg.wrappers) else "env_kwargs/reward/wrappers"

@@ -398,12 +398,24 @@ def test_vehicle_list_is_cycled_and_each_sub_env_drives_its_own_base(tmp_path: P
 
 
 @pytest.mark.parametrize(
-    ("vehicle", "episodes", "match"),
-    [([], 2, "empty list"), (["sedan", "no_such_car.yaml"], 2, r"vehicle\[1\]"), (["sedan", "4wdev", "sedan"], 2,
-                                                                               "multiple of 3")],
+    ("vehicle", "episodes", "top", "match"),
+    [
+        ([], 2, {}, "empty list"),
+        (["sedan", "no_such_car.yaml"], 2, {}, r"vehicle\[1\]"),
+        (["sedan", "4wdev", "sedan"], 2, {}, "multiple of 3"),
+        (["sedan", "4wdev", "sedan", "4wdev"], 4, {}, r"3 validation episodes must be at least"),
+        (["sedan", "4wdev", "sedan", "4wdev", "sedan"], 5, {"eval_episodes": 5}, "stats_episodes=4 must be at least"),
+    ],
 )
-def test_vehicle_list_errors(tmp_path: Path, vehicle: list, episodes: int, match: str) -> None:  # type: ignore[type-arg]
-    cfg = {**TINY_ES, "env_kwargs": {**TINY_ES["env_kwargs"], "vehicle": vehicle},
+def test_vehicle_list_errors(tmp_path: Path, vehicle: list, episodes: int, top: dict, match: str) -> None:  # type: ignore[type-arg]
+    cfg = {**TINY_ES, **top, "env_kwargs": {**TINY_ES["env_kwargs"], "vehicle": vehicle},
            "algo_kwargs": {**TINY_ES["algo_kwargs"], "episodes": episodes}}
     with pytest.raises(ValueError, match=match):
         load_config(write(tmp_path, cfg))
+
+
+def test_vehicle_list_longer_than_the_sub_envs_is_refused() -> None:
+    from agents.envs import make_vec_env
+
+    with pytest.raises(ValueError, match="3 vehicles for 2 sub-envs"):
+        make_vec_env(2, {"vehicle": ["sedan", "4wdev", "sedan"]})
