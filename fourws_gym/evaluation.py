@@ -299,7 +299,7 @@ def evaluate(
     **env_kwargs: Any,
 ) -> dict[str, ScenarioResult]:
     """The benchmark's metrics of ``policy`` on each scenario and noise seed, all episodes in
-    one batched rollout; what :mod:`agents.benchmark` reports.
+    one batched rollout; what :mod:`agents.eval.benchmark` reports.
 
     :param policy: deterministic policy (SB3 ``predict``) on the env's observations
     :param vehicle: preset name, YAML path or ``VehicleParams``

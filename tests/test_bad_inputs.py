@@ -53,7 +53,7 @@ CASES: list[tuple[str, Callable[[], Any], str]] = [
     (
         "vehicle='no_such_car'",
         lambda: fw.FourWSEnv(vehicle="no_such_car"),
-        r"vehicle='no_such_car' is not a preset; available: \['4wdev', 'sedan'\]",
+        r"vehicle='no_such_car' is not a preset; available: \['4wdev', 'sedan',",
     ),
     (
         "curriculum={'speed_kmh': 50}",
@@ -242,8 +242,8 @@ def test_gym_make_checker_passes() -> None:
 
 
 def test_short_fuzz_finds_no_non_finite_value_or_exception() -> None:
-    """A short run of ``python -m agents.fuzz`` (the full one drives >= 10^6 steps)."""
-    from agents.fuzz import fuzz
+    """A short run of ``fourws fuzz`` (the full one drives >= 10^6 steps)."""
+    from agents.tools.fuzz import fuzz
 
     rep = fuzz(150_000, seed=7, time_limit_s=120.0)
     assert rep["configurations"] >= 3 and rep["vector_steps"] >= 150_000

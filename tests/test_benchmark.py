@@ -1,4 +1,4 @@
-"""agents.benchmark: a tiny suite, a user's car and maneuver, goal logic, FMVSS 126 criteria and
+"""agents.eval.benchmark: a tiny suite, a user's car and maneuver, goal logic, FMVSS 126 criteria and
 series, the baseline's goals over 10 seeds, shipped agents."""
 
 from __future__ import annotations
@@ -12,9 +12,9 @@ import pytest
 import yaml
 
 import fourws_gym as fw
-from agents.benchmark import PRETRAINED, main
-from agents.policies import load_agent, load_policy
-from agents.report import baseline_goals, evaluate_goals
+from agents.eval.benchmark import PRETRAINED, main
+from agents.eval.report import baseline_goals, evaluate_goals
+from agents.loading import load_agent, load_policy
 from fourws_gym.config import to_dict
 from fourws_gym.envs import FourWSVectorEnv
 from fourws_gym.evaluation import evaluate, evaluate_fmvss126_series, fmvss126_criteria, rollout
@@ -273,7 +273,7 @@ def test_shipped_agent_loads_with_pinned_versions_and_runs(agent: str) -> None:
     for rel in ("config.yaml", "learning_curve.png", "README.md", "eval.csv"):
         assert (d / rel).exists(), rel
     readme = (d / "README.md").read_text()
-    for what in ("Command", "Seed", "Wall-clock", "Versions", "numpy"):
+    for what in ("fourws train --config", "Seed", "Wall-clock", "Versions", "numpy"):
         assert what in readme, what
     agent = load_agent(d)
     policy = load_policy(d)

@@ -29,7 +29,7 @@ CONTROLLERS = (PassiveFWS, DualSpeedFeedforward, AnalyticFourWS)
 
 
 def test_default_gains_are_the_recorded_tuning_result() -> None:
-    """AnalyticGains' defaults come from agents/tune_analytic.py on the training
+    """AnalyticGains' defaults come from agents/tools/tune_analytic.py on the training
     distribution; the record and the code must agree."""
     record = json.loads((ROOT / "agents" / "results" / "analytic_tuning.json").read_text())
     assert record["best"]["gains"] == dataclasses.asdict(AnalyticGains())
@@ -162,26 +162,28 @@ def test_yaw_deadband_keeps_the_estimate_noise_from_steering_a_straight_road(veh
 
 
 def test_tune_analytic_amend_records_a_setting_before_and_after(tmp_path: Path) -> None:
-    from agents import tune_analytic
+    from agents.tools import tune_analytic
 
     out = tmp_path / "tuning.json"
     base = {k: v for k, v in dataclasses.asdict(AnalyticGains()).items() if k != "yaw_deadband"}
     out.write_text(json.dumps({
         "best": {"gains": base}, "episodes_per_configuration": 4, "limit_episodes_per_configuration": 0,
     }))
-    tune_analytic.main(["--out", str(out), "--amend", "yaw_deadband=0.01"])
+    assert tune_analytic.main(["--record", str(out), "--amend", "yaw_deadband=0.01"]) == 0
     record = json.loads(out.read_text())
     (am,) = record["amendments"]
     assert am["before"]["gains"]["yaw_deadband"] == 0.0  # the record predates the gain
     assert am["after"]["gains"]["yaw_deadband"] == 0.01 == record["best"]["gains"]["yaw_deadband"]
     assert am["improvement"] == pytest.approx(am["after"]["objective"] - am["before"]["objective"])
-    with pytest.raises(ValueError, match="no_such_gain"):
-        tune_analytic.main(["--out", str(out), "--amend", "no_such_gain=1"])
-    with pytest.raises(ValueError, match="not a number"):
-        tune_analytic.main(["--out", str(out), "--amend", "k_yaw=abc"])
+    for bad, message in (("no_such_gain=1", "no_such_gain"), ("k_yaw=abc", "not a number")):
+        with pytest.raises(ValueError, match=message):
+            tune_analytic.amend(out, [bad], [])
+        assert tune_analytic.main(["--record", str(out), "--amend", bad]) == 2
+    # --amend changes a record in place: only the one named
+    assert tune_analytic.main(["--amend", "yaw_deadband=0.01"]) == 2
 
 
-def test_a_recorded_gain_set_that_predates_a_gain_keeps_the_law_it_was_made_with() -> None:
+def test_a_recorded_gain_set_that_predates_a_gain_keeps_the_law_it_was_made_with(tmp_path: Path) -> None:
     """A shipped agent's config.yaml written before yaw_deadband existed is read with the
     deadband off (its base as trained), a new record with its own value, a bad key is an error."""
     from fourws_gym.controllers import recorded_gains
@@ -192,10 +194,20 @@ def test_a_recorded_gain_set_that_predates_a_gain_keeps_the_law_it_was_made_with
     assert recorded_gains(None) == AnalyticGains()
     with pytest.raises(ValueError, match="k_yawww"):
         recorded_gains({"k_yawww": 1.0}, "residual_gains")
-    from agents.policies import load_policy
+    import shutil
 
-    gated = load_policy(ROOT / "agents" / "pretrained" / "es_residual_gated_sedan")
-    assert gated.base.gains.yaw_deadband == 0.0
+    import yaml
+
+    from agents.loading import load_policy
+
+    # the shipped agent's record, as it would read had it been trained before the deadband
+    agent = tmp_path / "agent"
+    shutil.copytree(ROOT / "agents" / "pretrained" / "es_residual_multicar_sedan", agent)
+    cfg = yaml.safe_load((agent / "config.yaml").read_text())
+    del cfg["residual_gains"]["yaw_deadband"]
+    (agent / "config.yaml").write_text(yaml.safe_dump(cfg))
+    assert load_policy(agent).base.gains.yaw_deadband == 0.0
+    assert load_policy(ROOT / "agents" / "pretrained" / "es_residual_multicar_sedan").base.gains.yaw_deadband == 0.005
 
 
 def test_grouped_policy_sends_each_sub_env_to_its_own_controller() -> None:

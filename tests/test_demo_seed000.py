@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from agents.demo_seed000 import FOURWS, FWS, run_demo
+from agents.eval.demo import FOURWS, FWS, run_demo
 
 
 @pytest.fixture(scope="module")

@@ -579,7 +579,7 @@ SATURATING = ("fmvss126", "seed000_wet")
 
 @pytest.mark.parametrize("friction", ["true", "estimate"])
 def test_beta_error_with_the_plant_stiffness_off(sedan: VehicleParams, friction: str) -> None:
-    """The sedan through the EKF's test set (agents.ekf_mismatch) with both axles' cornering
+    """The sedan through the EKF's test set (agents.tools.ekf_mismatch) with both axles' cornering
     stiffness x 0.8, 1.0, 1.2 and the nominal EKF: beta RMSE <= 0.5 deg on every maneuver,
     and, given the true friction, <= 0.1 deg with the nominal plant on the sines, the step
     and the lane change. With
@@ -590,7 +590,7 @@ def test_beta_error_with_the_plant_stiffness_off(sedan: VehicleParams, friction:
     (process noise (2e-3, 5e-3, 2e-2)). Measured (4 seeds): true friction worst 0.24 deg
     (FMVSS, x1.0), non-saturating worst 0.12 deg; estimate: non-saturating worst 0.22 deg
     (lane change), FMVSS 0.4-0.6 (before 1.0-1.8), wet 1.0-1.1 (before 1.6-2.4)."""
-    from agents.ekf_mismatch import FACTORS, PREVIOUS, beta_rmse
+    from agents.tools.ekf_mismatch import FACTORS, PREVIOUS, beta_rmse
 
     seeds = range(4)
     before = PREVIOUS

@@ -1,5 +1,5 @@
 """agents.es: the ES residual recipe (policy symmetry, start at the base, config errors,
-exact resume after SIGKILL, loading through agents.policies)."""
+exact resume after SIGKILL, loading through agents.loading)."""
 
 from __future__ import annotations
 
@@ -15,8 +15,11 @@ import numpy as np
 import pytest
 import yaml
 
-from agents.es import MLPResidual, init_theta, n_params, settings
-from agents.policies import load_agent
+from agents.common.config import config_dict
+from agents.common.validation import make_env
+from agents.es.policy import MLPResidual, gate_for, init_theta, n_params
+from agents.es.train import member_fitness, settings
+from agents.loading import load_agent
 from agents.train import load_config, main
 from fourws_gym.controllers import AnalyticFourWS
 from fourws_gym.envs.vector_env import FourWSVectorEnv
@@ -30,12 +33,10 @@ TINY_ES = {
     "algo": "es",
     "seed": 0,
     "residual_scale": 0.5,
-    "n_envs": 1,
     "total_timesteps": 40_000,
     "eval_interval": 15_000,
     "eval_seeds": [0],
     "eval_episodes": 3,
-    "symmetric": False,
     "resume_interval_s": 0.0,
     "env_kwargs": {"vehicle": "sedan", "actuators": "front_rear", "scenario": "random", "randomize_vehicle": True},
     "algo_kwargs": {"hidden": 4, "pairs": 2, "episodes": 2, "sigma": 0.1, "lr": 0.05, "stats_episodes": 4},
@@ -84,8 +85,6 @@ def test_residual_is_mirror_symmetric() -> None:
 def test_initial_policy_is_exactly_the_base(tmp_path: Path) -> None:
     """Zero output layer: the agent's applied actions equal AnalyticFourWS's."""
     cfg = load_config(write(tmp_path, TINY_ES))
-    from agents.train import make_env
-
     n_obs, hidden = len(FOURWS_OBS), 4
     theta = init_theta(np.random.default_rng(0), n_obs, hidden, 2)
     pol = MLPResidual(theta, hidden, np.zeros(n_obs), np.ones(n_obs), 2)
@@ -130,11 +129,11 @@ def test_es_run_killed_and_resumed_ends_bit_for_bit(tmp_path: Path) -> None:
     path = write(tmp_path, TINY_ES)
     env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
     ref = tmp_path / "ref"
-    subprocess.run(_cmd(["--config", str(path), "--runs-dir", str(ref)]), check=True, cwd=ROOT, env=env, timeout=600)
+    subprocess.run(_cmd(["--config", str(path), "--out", str(ref)]), check=True, cwd=ROOT, env=env, timeout=600)
     ref_run = _run_dir(ref)
     runs = tmp_path / "runs"
     runs.mkdir()
-    proc = subprocess.Popen(_cmd(["--config", str(path), "--runs-dir", str(runs)]), cwd=ROOT, env=env)
+    proc = subprocess.Popen(_cmd(["--config", str(path), "--out", str(runs)]), cwd=ROOT, env=env)
     killed = False
     deadline = time.time() + 600
     while time.time() < deadline and proc.poll() is None:
@@ -172,7 +171,7 @@ def test_trained_es_agent_loads_and_evaluates(tmp_path: Path) -> None:
     benchmark's evaluation runs it on the vehicle it never saw."""
     cfg = {**TINY_ES, "total_timesteps": 8_000, "eval_interval": 100_000}
     runs = tmp_path / "runs"
-    assert main(["--config", str(write(tmp_path, cfg)), "--runs-dir", str(runs), "--no-progress-bar"]) == 0
+    assert main(["--config", str(write(tmp_path, cfg)), "--out", str(runs), "--no-progress-bar"]) == 0
     run = _run_dir(runs)
     for f in ("config.yaml", "eval.csv", "learning_curve.png", "done.json", "final/policy.npz", "best/policy.npz"):
         assert (run / f).exists(), f
@@ -188,13 +187,12 @@ def test_trained_es_agent_loads_and_evaluates(tmp_path: Path) -> None:
 def test_heldout_comparison_is_paired(tmp_path: Path) -> None:
     """agents.heldout drives the agent and AnalyticFourWS on the same episodes: an agent with
     a zero residual (the initial ES policy) scores exactly the baseline's figures."""
-    from agents.heldout import compare
-    from agents.train import write_config
+    from agents.eval.heldout import compare
 
     cfg = load_config(write(tmp_path, TINY_ES))
     d = tmp_path / "agent"
     d.mkdir()
-    write_config(cfg, d)
+    (d / "config.yaml").write_text(yaml.safe_dump(config_dict(cfg)))
     MLPResidual(init_theta(np.random.default_rng(1), 16, 4, 2), 4, np.zeros(16), np.ones(16), 2).save(d)
     r = compare(d, "sedan", episodes=6)
     assert r["reward_difference"] == 0.0
@@ -205,16 +203,15 @@ def test_heldout_select_ranks_by_the_training_objective(tmp_path: Path) -> None:
     """agents.heldout --select: each agent's objective per vehicle is compare()'s, the mean
     over the vehicles orders them best first, and the zero residual scores the baseline's
     objective exactly."""
-    from agents.heldout import compare, select
-    from agents.heldout import main as heldout_main
-    from agents.train import write_config
+    from agents.eval.heldout import compare, select
+    from agents.eval.heldout import main as heldout_main
 
     cfg = load_config(write(tmp_path, TINY_ES))
     dirs = []
     for name, scale in (("zero", 0.0), ("random", 1.0)):
         d = tmp_path / name
         d.mkdir()
-        write_config(cfg, d)
+        (d / "config.yaml").write_text(yaml.safe_dump(config_dict(cfg)))
         theta = init_theta(np.random.default_rng(1), 16, 4, 2)
         theta = theta + scale * np.random.default_rng(2).standard_normal(theta.shape)
         MLPResidual(theta, 4, np.zeros(16), np.ones(16), 2).save(d)
@@ -229,25 +226,10 @@ def test_heldout_select_ranks_by_the_training_objective(tmp_path: Path) -> None:
     assert by_name["zero"]["objective"] == by_name["zero"]["AnalyticFourWS"]
     assert by_name["random"]["objective"] != by_name["zero"]["objective"]  # the residual acts
     assert ranked[0]["mean_objective"] > ranked[1]["mean_objective"]
-    assert heldout_main(["--select", *map(str, dirs), "--episodes", "8", "--vehicle", "sedan", "--vehicle", "4wdev",
-                         "--json", str(tmp_path / "r.json")]) == 0
-    assert json.loads((tmp_path / "r.json").read_text())[0]["agent"] == ranked[0]["agent"]
-    with pytest.raises(SystemExit):
-        heldout_main(["--episodes", "8"])
-
-
-def test_episode_objective_is_the_fitness_terms() -> None:
-    """reward per step - 2 x share of steps outside - 1 x spun, per episode, on a made-up rollout."""
-    from types import SimpleNamespace
-
-    from agents.heldout import episode_objective
-
-    reward = np.array([[0.0, 0.0], [1.0, 2.0], [1.0, 2.0], [1.0, 0.0]])  # step 0 is the reset row
-    cost = np.array([[1.0, 1.0], [0.0, 1.0], [1.0, 0.0], [0.0, 1.0]])
-    roll = SimpleNamespace(reward=reward, length=np.array([3, 2]), terminated=np.array([False, True]),
-                           data={"cost": cost})
-    # episode 0: 3 steps, reward 1/step, 1 of 3 outside; episode 1: 2 steps, reward 2/step, 1 of 2 outside, spun
-    np.testing.assert_allclose(episode_objective(roll), [1.0 - 2.0 / 3.0, 2.0 - 1.0 - 1.0])
+    assert heldout_main(["--select", *[f"--agent={d}" for d in dirs], "--episodes", "8", "--vehicle", "sedan",
+                         "--vehicle", "4wdev", "--out", str(tmp_path / "r")]) == 0
+    assert json.loads((tmp_path / "r" / "heldout.json").read_text())[0]["agent"] == ranked[0]["agent"]
+    assert heldout_main(["--episodes", "8"]) == 2  # no agent: a clear error
 
 
 def test_ignored_observation_does_not_reach_the_residual(tmp_path: Path) -> None:
@@ -258,7 +240,7 @@ def test_ignored_observation_does_not_reach_the_residual(tmp_path: Path) -> None
     cfg = {**TINY_ES, "total_timesteps": 8_000, "eval_interval": 100_000,
            "algo_kwargs": {**TINY_ES["algo_kwargs"], "ignore_observations": ["beta_hat"]}}
     runs = tmp_path / "runs"
-    assert main(["--config", str(write(tmp_path, cfg)), "--runs-dir", str(runs), "--no-progress-bar"]) == 0
+    assert main(["--config", str(write(tmp_path, cfg)), "--out", str(runs), "--no-progress-bar"]) == 0
     policy = MLPResidual.load(_run_dir(runs) / "final")
     env = FourWSVectorEnv(8, vehicle="sedan", scenario="random")
     obs, _ = env.reset(seed=3)
@@ -275,8 +257,6 @@ def test_ignored_observation_does_not_reach_the_residual(tmp_path: Path) -> None
 
 
 def test_cvar_fitness_averages_each_members_worst_episodes() -> None:
-    from agents.es import member_fitness
-
     fit = np.array([[1.0, 5.0, 2.0, 9.0, 3.0, 7.0, 4.0, 8.0], [0.0, 0.0, 0.0, 0.0, 10.0, 10.0, 10.0, 10.0]])
     np.testing.assert_allclose(member_fitness(fit), [4.875, 5.0])
     np.testing.assert_allclose(member_fitness(fit, 0.25), [1.5, 0.0])  # the worst 2 of 8
@@ -293,7 +273,6 @@ def test_gated_residual_acts_only_near_the_envelope_edge(tmp_path: Path) -> None
     """``residual_gate: [0.3, 0.5]``: the residual is exactly 0 where the observed envelope
     margin is >= 0.5, unscaled where it is <= 0.3, linear between; still mirror-symmetric;
     the gate survives save and load."""
-    from agents.es import gate_for
     from fourws_gym.spec import FOURWS_OBS
 
     rng = np.random.default_rng(0)
@@ -325,7 +304,6 @@ def test_innovation_gate_opens_the_residual_on_a_large_innovation(tmp_path: Path
     of the observed a_y innovation nu; far inside S_c a large innovation alone opens it; mirror
     symmetric; it survives save and load; it needs the margin gate, an increasing range and the
     innovation in the observation."""
-    from agents.es import gate_for
     from fourws_gym.spec import FOURWS_OBS_INNOVATION
 
     rng = np.random.default_rng(4)
@@ -364,7 +342,7 @@ def test_es_trains_on_the_innovation_observation(tmp_path: Path) -> None:
            "env_kwargs": {**TINY_ES["env_kwargs"], "observe_innovation": True},
            "algo_kwargs": {**TINY_ES["algo_kwargs"], "residual_gate": [0.3, 0.5], "innovation_gate": [0.08, 0.2]}}
     runs = tmp_path / "runs"
-    assert main(["--config", str(write(tmp_path, cfg)), "--runs-dir", str(runs), "--no-progress-bar"]) == 0
+    assert main(["--config", str(write(tmp_path, cfg)), "--out", str(runs), "--no-progress-bar"]) == 0
     policy = MLPResidual.load(_run_dir(runs) / "final")
     assert policy.gate is not None and len(policy.gate) == 6 and len(policy.mu) == 17
     with pytest.raises(ValueError, match="trained on 17"):
@@ -375,7 +353,6 @@ def test_vehicle_list_is_cycled_and_each_sub_env_drives_its_own_base(tmp_path: P
     """env_kwargs.vehicle as a list: sub-env i drives vehicle[i % len] with AnalyticFourWS built
     for that vehicle, so a zero residual on sub-env 1 (the 4WDEV) is exactly AnalyticFourWS on
     the 4WDEV's own env with the same seed."""
-    from agents.train import make_env
     from fourws_gym.evaluation import rollout
 
     env_kwargs = {**TINY_ES["env_kwargs"], "vehicle": ["sedan", "4wdev"]}
@@ -415,7 +392,7 @@ def test_vehicle_list_errors(tmp_path: Path, vehicle: list, episodes: int, top: 
 
 
 def test_vehicle_list_longer_than_the_sub_envs_is_refused() -> None:
-    from agents.envs import make_vec_env
+    from agents.common.envs import make_vec_env
 
     with pytest.raises(ValueError, match="3 vehicles for 2 sub-envs"):
         make_vec_env(2, {"vehicle": ["sedan", "4wdev", "sedan"]})

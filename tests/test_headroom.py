@@ -1,10 +1,10 @@
-"""agents.headroom: the open-loop search starts exactly at AnalyticFourWS's run."""
+"""agents.tools.headroom: the open-loop search starts exactly at AnalyticFourWS's run."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from agents.headroom import _metrics, _OpenLoop, _Recorder, search
+from agents.tools.headroom import _metrics, _OpenLoop, _Recorder, search
 from fourws_gym.controllers import AnalyticFourWS
 
 
@@ -32,7 +32,7 @@ def test_search_finds_less_time_outside_on_a_friction_drop() -> None:
 
 def test_cli_rejects_an_initial_std_out_of_range(capsys) -> None:  # type: ignore[no-untyped-def]
     """A bad --init-std is a clear error naming the flag, before any search runs."""
-    from agents.headroom import main
+    from agents.tools.headroom import main
 
     assert main(["--init-std", "0", "--generations", "1"]) == 2
     err = capsys.readouterr().err

@@ -14,8 +14,10 @@ import numpy as np
 import pytest
 import yaml
 
-from agents.policies import load_policy
-from agents.train import latest_checkpoint, load_config, main
+from agents.common.config import config_dict
+from agents.loading import load_policy
+from agents.sb3.checkpoint import KILL_IN_SAVE_ENV, latest_checkpoint, verify_checkpoint
+from agents.train import load_config, main
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -79,8 +81,68 @@ def test_bad_configs_fail_before_training_naming_the_key(tmp_path: Path, change:
     with pytest.raises(ValueError, match=message):
         load_config(path)
     # the CLI reports it and exits 2 before creating a run directory
-    assert main(["--config", str(path), "--runs-dir", str(tmp_path / "runs")]) == 2
+    assert main(["--config", str(path), "--out", str(tmp_path / "runs")]) == 2
     assert not (tmp_path / "runs").exists()
+
+
+TINY_ES = {
+    "algo": "es", "total_timesteps": 1000, "residual_scale": 0.5, "eval_seeds": [0], "eval_episodes": 2,
+    "algo_kwargs": {"hidden": 2, "pairs": 1, "episodes": 2, "stats_episodes": 2},
+}
+
+
+@pytest.mark.parametrize("key", ["n_envs", "vec_normalize", "symmetric", "info_keys", "policy", "checkpoint_interval"])
+def test_an_es_config_refuses_the_sb3_only_keys(tmp_path: Path, key: str) -> None:
+    """The ES schema has no key it does not use (the batch is population x episodes)."""
+    value = SB3_DEFAULTS[key]
+    load_config(write(tmp_path, TINY_ES))
+    with pytest.raises(ValueError, match=rf"unknown key\(s\) \['{key}'\].*for ESConfig"):
+        load_config(write(tmp_path, {**TINY_ES, key: value}))
+
+
+SB3_DEFAULTS = {"n_envs": 1, "vec_normalize": True, "symmetric": False, "info_keys": ["cost"], "policy": "MlpPolicy",
+                "checkpoint_interval": 1000}
+
+
+def test_a_variant_is_its_base_plus_the_keys_it_changes(tmp_path: Path) -> None:
+    write(tmp_path, TINY_PPO, "base.yaml")
+    (tmp_path / "variant.yaml").write_text("base: base.yaml\nseed: 3\nalgo_kwargs:\n  n_epochs: 2\n")
+    cfg = load_config(tmp_path / "variant.yaml")
+    assert cfg.seed == 3 and cfg.algo_kwargs["n_epochs"] == 2
+    assert cfg.algo_kwargs["n_steps"] == 128 and cfg.n_envs == 2  # from the base, merged key by key
+    (tmp_path / "a.yaml").write_text("base: b.yaml\n")
+    (tmp_path / "b.yaml").write_text("base: a.yaml\n")
+    with pytest.raises(ValueError, match="base: chain loops"):
+        load_config(tmp_path / "a.yaml")
+    (tmp_path / "c.yaml").write_text("base: nowhere.yaml\n")
+    with pytest.raises(ValueError, match=r"base='nowhere.yaml': .*does not exist"):
+        load_config(tmp_path / "c.yaml")
+
+
+def test_the_shipped_variants_resolve_through_their_bases() -> None:
+    """configs/train variants list only what they change: the recommended recipe is the
+    innovation recipe on four cars, with the shipped agent's seed."""
+    multi = load_config(ROOT / "configs" / "train" / "es_residual_multicar.yaml")
+    inno = load_config(ROOT / "configs" / "train" / "es_residual_innovation.yaml")
+    assert multi.seed == 1 and len(multi.vehicles) == 4 and inno.vehicles == ["sedan"]
+    assert multi.algo_kwargs == inno.algo_kwargs and multi.residual_scale == inno.residual_scale == 0.5
+    shipped = yaml.safe_load((ROOT / "agents" / "pretrained" / "es_residual_multicar_sedan" / "config.yaml").read_text())
+    resolved = config_dict(multi)
+    for key in ("seed", "algo_kwargs", "env_kwargs", "objective", "residual_scale", "total_timesteps"):
+        assert resolved[key] == shipped[key], key
+
+
+def test_training_config_loads_when_the_module_runs_as_main_under_cprofile(tmp_path: Path) -> None:
+    """``python -m cProfile -m agents.train ...``: the config is read (here: an unknown key,
+    reported as the error), not a NameError from the type hints of a __main__ module (cProfile
+    swallows the exit code)."""
+    bad = write(tmp_path, {**TINY_PPO, "learning_rat": 1.0})
+    proc = subprocess.run(
+        [sys.executable, "-m", "cProfile", "-o", str(tmp_path / "prof"), "-m", "agents.train", "--config", str(bad)],
+        cwd=ROOT, capture_output=True, text=True, timeout=300,
+    )
+    assert "error: " in proc.stderr and "unknown key(s) ['learning_rat']" in proc.stderr, proc.stderr
+    assert "Traceback" not in proc.stderr and (tmp_path / "prof").exists()
 
 
 def test_yaml_1e5_is_a_number(tmp_path: Path) -> None:
@@ -111,7 +173,7 @@ def _run_dir(runs: Path) -> Path:
 
 def test_short_run_writes_a_run_directory_with_a_loadable_model(tmp_path: Path) -> None:
     runs = tmp_path / "runs"
-    assert main(["--config", str(write(tmp_path, TINY_PPO)), "--runs-dir", str(runs), "--no-progress-bar"]) == 0
+    assert main(["--config", str(write(tmp_path, TINY_PPO)), "--out", str(runs), "--no-progress-bar"]) == 0
     run = _run_dir(runs)
     assert run.name.startswith("FourWS-v0__ppo__0__")
     for rel in (
@@ -155,13 +217,11 @@ def _kill_and_resume(path: Path, runs: Path, env: dict, kill: str, at: int) -> t
     """Start a run, SIGKILL it (``kill="timer"``: once a checkpoint past ``at`` steps exists;
     ``"save"``: inside the ``at``-th checkpoint save, by fault injection), resume it until
     done; returns (run dir, number of kills)."""
-    from agents.checkpoint import KILL_IN_SAVE_ENV
-
     runs.mkdir()
     kills = 0
     if kill == "save":
         proc = subprocess.run(
-            _train_cmd(["--config", str(path), "--runs-dir", str(runs)]), cwd=ROOT,
+            _train_cmd(["--config", str(path), "--out", str(runs)]), cwd=ROOT,
             env={**env, KILL_IN_SAVE_ENV: str(at)}, timeout=600,
         )
         assert proc.returncode == -signal.SIGKILL
@@ -169,7 +229,7 @@ def _kill_and_resume(path: Path, runs: Path, env: dict, kill: str, at: int) -> t
         run = _run_dir(runs)
         assert any(d.name.startswith(".") for d in (run / "checkpoints").iterdir())  # the partial save is there
     else:
-        proc = subprocess.Popen(_train_cmd(["--config", str(path), "--runs-dir", str(runs)]), cwd=ROOT, env=env)
+        proc = subprocess.Popen(_train_cmd(["--config", str(path), "--out", str(runs)]), cwd=ROOT, env=env)
         deadline = time.time() + 600
         while time.time() < deadline and proc.poll() is None:
             if any(runs.iterdir()):
@@ -219,7 +279,7 @@ def test_killed_run_resumes_exactly(tmp_path: Path, algo: str, kill: str) -> Non
     env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
     ref = tmp_path / "ref"
     subprocess.run(
-        _train_cmd(["--config", str(path), "--runs-dir", str(ref)]), check=True, cwd=ROOT, env=env, timeout=600
+        _train_cmd(["--config", str(path), "--out", str(ref)]), check=True, cwd=ROOT, env=env, timeout=600
     )
     ref_run = _run_dir(ref)
     at = 3 if kill == "save" else cfg["total_timesteps"] // 3
@@ -248,7 +308,7 @@ def test_killed_run_resumes_exactly(tmp_path: Path, algo: str, kill: str) -> Non
 def test_damaged_checkpoint_gives_a_clear_error(tmp_path: Path, damage: str, message: str) -> None:
     cfg = {**TINY_PPO, "total_timesteps": 1024, "eval_interval": 10_000, "resume_interval_s": 0.0}
     runs = tmp_path / "runs"
-    assert main(["--config", str(write(tmp_path, cfg)), "--runs-dir", str(runs), "--no-progress-bar"]) == 0
+    assert main(["--config", str(write(tmp_path, cfg)), "--out", str(runs), "--no-progress-bar"]) == 0
     run = _run_dir(runs)
     (run / "done.json").unlink()
     ck = latest_checkpoint(run)
@@ -263,9 +323,7 @@ def test_damaged_checkpoint_gives_a_clear_error(tmp_path: Path, damage: str, mes
     else:
         (ck / "state.json").write_text('{"num_timesteps": 5')
     with pytest.raises(ValueError, match=message):
-        from agents.checkpoint import _verify
-
-        _verify(ck)
+        verify_checkpoint(ck)
     if damage != "garble_state":  # a garbled state.json makes the directory not a checkpoint
         assert main(["--resume", str(run), "--no-progress-bar"]) == 2
 
@@ -297,7 +355,7 @@ def test_user_reward_wrapper_is_what_ppo_trains_on(tmp_path: Path, monkeypatch: 
     are the wrapper's, not the env's."""
     from stable_baselines3.common.callbacks import BaseCallback
 
-    from agents.train import train, write_config
+    from agents.sb3.train import train_sb3
 
     (tmp_path / "userwrap.py").write_text(USER_WRAPPER)
     monkeypatch.syspath_prepend(str(tmp_path))
@@ -318,8 +376,8 @@ def test_user_reward_wrapper_is_what_ppo_trains_on(tmp_path: Path, monkeypatch: 
 
     run = tmp_path / "run"
     (run / "checkpoints").mkdir(parents=True)
-    write_config(cfg, run)
-    train(cfg, run, progress_bar=False, callbacks=[Record()])
+    (run / "config.yaml").write_text(yaml.safe_dump(config_dict(cfg)))
+    train_sb3(cfg, run, progress_bar=False, callbacks=[Record()])
     assert len(seen) * cfg.n_envs >= 2048
     rewards = np.concatenate([r for r, _ in seen])
     user = np.array([i["user_reward"] for _, infos in seen for i in infos])

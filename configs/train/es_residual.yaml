@@ -1,22 +1,23 @@
-# es_residual_sedan's recipe (shipped until es_residual_gated_sedan replaced it): evolution strategies (OpenAI-ES, antithetic pairs, common random
-# numbers) for a mirror-symmetric 16-unit tanh residual on AnalyticFourWS (agents/es.py);
-# fitness = reward per step - 2 x the share of steps outside S_c.
-# Task as ppo.yaml: FourWS-v0 (sedan, front overlay + rear steer, random curriculum with plant
-# randomization). Why ES and what else was tried: agents/results/recipes.md.
+# ES residual, the first recipe (archived). Evolution strategies (OpenAI-ES: antithetic pairs,
+# common random numbers; agents/es/train.py) for a mirror-symmetric 16-unit tanh residual
+# (agents/es/policy.py) x 0.5 on AnalyticFourWS, on FourWS-v0 (sedan, front overlay + rear
+# steer, random curriculum with plant randomization). Objective per episode: reward per step
+# - 2 x the share of steps outside S_c (no spin penalty). The base is pinned to the gains of
+# the training-only tuning (agents/results/analytic_tuning_training_only.json), the base this
+# recipe was run on.
 env_id: FourWS-v0
 algo: es
 seed: 0
 residual_scale: 0.5
-n_envs: 1                      # unused by es: the batch is (2 pairs + 1) x episodes sub-envs
 total_timesteps: 300000000
 eval_interval: 10000000
 eval_seeds: [0, 1]
 eval_episodes: 32
-symmetric: false               # the residual is mirror-symmetric by construction
 resume_interval_s: 60
-residual_gains:                # the base these recipes were run on: AnalyticFourWS's gains of
-  k_yaw: 1.0                   # the training-only tuning (agents/results/analytic_tuning_training_only.json),
-  k_yaw_rear: 0.1              # pinned so that the command reproduces the recorded runs
+objective: {cost_weight: 2.0, spin_weight: 0.0}
+residual_gains:
+  k_yaw: 1.0
+  k_yaw_rear: 0.1
   k_yaw_rear_4ws: 0.75
   k_beta_rate: 0.0
   k_beta: 0.0
@@ -40,4 +41,3 @@ algo_kwargs:
   episodes: 32
   sigma: 0.05
   lr: 0.02
-  cost_weight: 2.0

@@ -1,5 +1,5 @@
-# PPO on FourWS-v0 (sedan, front overlay + rear steer, random curriculum with plant
-# randomization). algo_kwargs are stable-baselines3 PPO constructor arguments.
+# PPO on FourWS-v0 (reference): the sedan, front overlay + rear steer, random curriculum with
+# plant randomization; algo_kwargs are stable-baselines3 PPO constructor arguments.
 env_id: FourWS-v0
 algo: ppo
 seed: 0

@@ -1,6 +1,6 @@
 # RLlib PPO on FourWS-v0 (new API stack), native vector env in every env runner.
-#   python -m agents.train_rllib --config configs/train/rllib_ppo.yaml [--address auto]
-# Keys are the fields of agents.train_rllib.RLlibTrainConfig; unknown keys are errors.
+#   fourws rllib --config configs/train/rllib_ppo.yaml [--address auto]
+# Keys are the fields of agents.ray.train.RLlibTrainConfig; unknown keys are errors.
 # Train batch = num_env_runners x num_envs_per_env_runner x rollout_fragment_length
 #             = 2 x 256 x 64 = 32768 env steps per iteration.
 env_id: FourWS-v0

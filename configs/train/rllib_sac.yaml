@@ -1,6 +1,6 @@
 # RLlib SAC on FourWS-v0 (new API stack), native vector env in every env runner.
-#   python -m agents.train_rllib --config configs/train/rllib_sac.yaml [--address auto]
-# Keys are the fields of agents.train_rllib.RLlibTrainConfig; unknown keys are errors.
+#   fourws rllib --config configs/train/rllib_sac.yaml [--address auto]
+# Keys are the fields of agents.ray.train.RLlibTrainConfig; unknown keys are errors.
 # Each iteration samples num_env_runners x num_envs_per_env_runner x rollout_fragment_length
 # = 2 x 32 x 4 = 256 env steps and trains on batches of 256 from the replay buffer
 # (training_intensity: trained / sampled steps).

@@ -1,8 +1,8 @@
 # Ray Tune sweep over reward weights and RLlib PPO hyperparameters on FourWS-v0.
-#   python -m agents.tune_sweep --config configs/train/rllib_sweep.yaml [--address auto]
+#   fourws sweep --config configs/train/rllib_sweep.yaml [--address auto]
 # Writes <output_dir>/<name>/results.{csv,md}, best_config.yaml (stable-baselines3 format,
-# for python -m agents.train), best_rllib_config.yaml and best_policy.pt.
-# Keys are the fields of agents.tune_sweep.SweepConfig; unknown keys are errors.
+# for fourws train), best_rllib_config.yaml and best_policy.pt.
+# Keys are the fields of agents.ray.sweep.SweepConfig; unknown keys are errors.
 base: configs/train/rllib_ppo.yaml
 overrides:                 # training-config keys set for every trial (dicts are merged)
   num_env_runners: 1       # per trial: 1 driver CPU + 1 runner CPU

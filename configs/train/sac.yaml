@@ -1,4 +1,4 @@
-# SAC on FourWS-v0 (same task as ppo.yaml). algo_kwargs are stable-baselines3 SAC arguments.
+# SAC on FourWS-v0 (reference; the task of ppo.yaml); algo_kwargs are stable-baselines3 SAC arguments.
 env_id: FourWS-v0
 algo: sac
 seed: 0

@@ -1,6 +1,6 @@
 # A heavier, taller variant of the sedan preset (not a real car's data): the sedan's tires,
 # actuators and steering with 2100 kg, I_z 3900 kg m^2, a 1.45 m / b 1.35 m (the CoG moved
-# forward), CoG height 0.68 m. No agent trains on it: `python -m agents.heldout --select ...
+# forward), CoG height 0.68 m. No agent trains on it: `fourws heldout --select ...
 # --vehicle configs/vehicles/suv_like.yaml` uses its held-out random-curriculum episodes to pick
 # among a recipe's seeds, so that the pick also weighs a vehicle the agent never saw.
 name: suv_like

@@ -226,7 +226,7 @@ def deadband(e: np.ndarray, width: float) -> np.ndarray:
 @dataclass(frozen=True)
 class AnalyticGains:
     """Gains of :class:`AnalyticFourWS` (defaults tuned on the training distribution by
-    ``python -m agents.tune_analytic --episodes 1024 --limit-episodes 512``: random training
+    ``fourws tune-analytic --episodes 1024 --limit-episodes 512``: random training
     episodes plus a limit-handling set of the same curriculum at large steering amplitudes;
     its record is agents/results/analytic_tuning.json); ``yaw_deadband`` is not searched but set
     from the gyro's noise and recorded with ``--amend yaw_deadband=0.005`` (the record holds the

@@ -1,18 +1,16 @@
 env_id: FourWS-v0
 algo: es
 total_timesteps: 300000000
-n_envs: 1
 seed: 1
-torch_threads: 1
-vec_normalize: true
-checkpoint_interval: 50000
 resume_interval_s: 60.0
 eval_interval: 10000000
 eval_seeds:
 - 0
 - 1
 eval_episodes: 32
-symmetric: false
+objective:
+  cost_weight: 2.0
+  spin_weight: 1.0
 residual_scale: 0.5
 residual_gains:
   k_yaw: 0.7
@@ -30,33 +28,24 @@ residual_gains:
   front_gate: 0.0
   threshold: 0.05
   yaw_deadband: 0.005
-policy: MlpPolicy
 env_kwargs:
   vehicle:
   - sedan
-  - configs/vehicles/sedan_two_track.yaml
-  - configs/vehicles/sedan_light_aft.yaml
-  - configs/vehicles/sedan_heavy_fore.yaml
+  - sedan_two_track
+  - sedan_light_aft
+  - sedan_heavy_fore
   actuators: front_rear
   scenario: random
   randomize_vehicle: true
   observe_innovation: true
 reward: null
 wrappers: []
-info_keys:
-- cost
-- yaw_rate
-- yaw_rate_ref
-- yaw_rate_max
-- beta
 algo_kwargs:
   hidden: 16
   pairs: 32
   episodes: 32
   sigma: 0.05
   lr: 0.02
-  cost_weight: 2.0
-  spin_weight: 1.0
   cvar_fraction: 0.25
   residual_gate:
   - 0.15
