@@ -1,4 +1,4 @@
-"""Ray RLlib / Tune integration (agents.train_rllib, agents.tune_sweep, agents.rllib_policy).
+"""Ray RLlib / Tune integration (agents.ray.train, agents.ray.sweep, agents.ray.policy).
 
 Runs in its own virtual environment with the ``ray`` extra (``bash .ci/run_ray.sh``): the
 extra pins gymnasium to RLlib's version, so the main test environment stays as it is. On a
@@ -12,6 +12,7 @@ from __future__ import annotations
 import csv
 import importlib.metadata
 import inspect
+import json
 import os
 import re
 import socket
@@ -36,7 +37,9 @@ import gymnasium as gym  # noqa: E402
 from gymnasium.utils.env_checker import check_env  # noqa: E402
 
 import fourws_gym  # noqa: E402, F401
-from agents import rllib_policy, train_rllib, tune_sweep  # noqa: E402
+from agents.ray import policy as rllib_policy  # noqa: E402
+from agents.ray import sweep as tune_sweep  # noqa: E402
+from agents.ray import train as train_rllib  # noqa: E402
 from fourws_gym.config import read_yaml  # noqa: E402
 from fourws_gym.envs import FourWSEnv  # noqa: E402
 
@@ -173,8 +176,8 @@ def test_yaml_numbers_without_a_dot_are_numbers(tmp_path: Path) -> None:
     assert cfg.total_timesteps == 100_000 and isinstance(cfg.total_timesteps, int)
     assert cfg.algo_kwargs["lr"] == pytest.approx(3.0e-4) and isinstance(cfg.algo_kwargs["lr"], float)
     # the CLI reads the file the same way, with its overrides on top
-    args = train_rllib.parse_args(["--config", str(path), "--stop-iters", "2"])
-    over = train_rllib.config_with_overrides(args)
+    args = train_rllib.build_parser("fourws rllib").parse_args(["--config", str(path), "--stop-iters", "2"])
+    over = train_rllib.config_with_overrides(args, path)
     assert over.stop_iters == 2 and over.total_timesteps == 0 and over.algo_kwargs["lr"] == cfg.algo_kwargs["lr"]
     # and the sweep loader: samplers' arguments written 1e-4
     sweep = tmp_path / "sweep.yaml"
@@ -237,13 +240,12 @@ def test_sweep_config_defaults_and_trial_dicts() -> None:
     assert d["algo_kwargs"]["num_epochs"] == 10 and d["stop_iters"] == 30
     assert sweep.base_config["env_kwargs"]["reward_weights"]["tracking"] == 0.5
     assert sweep.base_config["algo_kwargs"]["minibatch_size"] == 4096
-    # the SB3 config of a trial is what agents.train's TrainConfig takes
-    from agents.train import TrainConfig
-    from fourws_gym.config import from_dict
+    # the SB3 config of a trial is what fourws train's config schema takes
+    from agents.common.config import parse_train_config
 
     sb3, _ = tune_sweep.to_sb3_config(sweep.trial_config({}), sweep.sb3)
     assert list(sb3) == list(tune_sweep.SB3_KEYS)
-    from_dict(TrainConfig, sb3, "<sb3>")
+    parse_train_config(sb3, "<sb3>")
 
 
 def test_cli_rejects_bad_config_before_ray(tmp_path: Path) -> None:
@@ -251,7 +253,7 @@ def test_cli_rejects_bad_config_before_ray(tmp_path: Path) -> None:
     d["lr"] = 1.0e-3
     bad = tmp_path / "bad.yaml"
     bad.write_text(yaml.safe_dump(d))
-    assert train_rllib.main(["--config", str(bad), "--run-root", str(tmp_path)]) == 2
+    assert train_rllib.main(["--config", str(bad), "--out", str(tmp_path)]) == 2
     assert not ray.is_initialized() and not list(tmp_path.glob("FourWS-v0__*"))
 
 
@@ -360,7 +362,7 @@ def test_policy_round_trip_and_export(ppo_run, tmp_path: Path) -> None:
     code = (
         "import sys; sys.modules['ray'] = None\n"
         "import numpy as np\n"
-        "from agents.rllib_policy import load_rllib_policy\n"
+        "from agents.ray.policy import load_rllib_policy\n"
         f"p = load_rllib_policy({str(exported)!r})\n"
         "a, _ = p.predict(np.zeros((4, 16), np.float32))\n"
         "assert a.shape == (4, 2)\n"
@@ -436,6 +438,34 @@ def test_tune_sweep_two_trials_writes_sb3_best_config(local_ray, tmp_path: Path)
     assert rllib_policy.load_rllib_policy(out / "best_policy.pt").action_dim == 2
 
 
+def test_a_killed_run_resumes_from_its_newest_checkpoint(local_ray, tmp_path: Path) -> None:
+    """``fourws rllib --resume``: a run whose process died after its iteration-2 checkpoint
+    (its final checkpoint missing, progress.csv one row ahead) continues from that checkpoint:
+    the algorithm's state is restored (its env-step counter goes on from the checkpoint's),
+    the rows after it are redone, and the run ends with its final checkpoint."""
+    cfg = _tiny_ppo(stop_iters=3, checkpoint_interval=1, keep_checkpoints=3, export_policy=False)
+    run = tmp_path / "run"
+    run.mkdir()
+    train_rllib.train(cfg, run, log=lambda *_: None)
+    full = list(csv.DictReader((run / "progress.csv").open()))
+    assert [int(float(r["iteration"])) for r in full] == [1, 2, 3]
+    import shutil
+
+    shutil.rmtree(run / "checkpoints" / "final")  # killed before it: iter_000002 is the newest
+    assert train_rllib.latest_checkpoint(run).name == "iter_000002"
+    logs: list[str] = []
+    out = train_rllib.train(cfg, run, log=logs.append, resume=True)
+    assert any("resuming" in line and "iteration 2" in line for line in logs), logs
+    rows = list(csv.DictReader((run / "progress.csv").open()))
+    assert [int(float(r["iteration"])) for r in rows] == [1, 2, 3]
+    assert rows[:2] == full[:2]  # kept as written
+    assert float(rows[2]["env_steps"]) > float(rows[1]["env_steps"]) >= 2 * 512  # the counter went on
+    assert json.loads((out["checkpoint"] / train_rllib.ITER_FILE).read_text())["iteration"] == 3
+    # a finished run resumed does nothing more
+    again = train_rllib.train(cfg, run, log=lambda *_: None, resume=True)
+    assert again["checkpoint"] == out["checkpoint"] and len(list(csv.DictReader((run / "progress.csv").open()))) == 3
+
+
 # ------------------------------------------------------------------------------------------
 # joining a running cluster (ray start --head) through --address
 # ------------------------------------------------------------------------------------------
@@ -464,8 +494,8 @@ def test_cli_joins_running_cluster_with_address(tmp_path: Path) -> None:
         d["export_policy"] = False
         cfg_path = tmp_path / "tiny.yaml"
         cfg_path.write_text(yaml.safe_dump(d))
-        cmd = [sys.executable, "-m", "agents.train_rllib", "--config", str(cfg_path),
-               "--address", f"127.0.0.1:{port}", "--run-root", str(tmp_path / "runs")]
+        cmd = [sys.executable, "-m", "agents.ray.train", "--config", str(cfg_path),
+               "--address", f"127.0.0.1:{port}", "--out", str(tmp_path / "runs")]
         deadline = time.monotonic() + 60
         while True:  # the head needs a few seconds before it accepts drivers
             res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=240,

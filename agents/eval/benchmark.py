@@ -43,7 +43,7 @@ import numpy as np
 
 from agents.common.cli import add_agent, add_out, add_seeds, add_vehicle, parser, run_main
 from agents.common.rundir import versions
-from agents.eval.report import PASSIVE, REFERENCE, V1, baseline_goals, evaluate_goals, write_report
+from agents.eval.report import PASSIVE, REFERENCE, V1, WITH_MZ, baseline_goals, evaluate_goals, write_report
 from agents.loading import PRETRAINED
 from fourws_gym import maneuvers as M
 from fourws_gym.controllers import AnalyticFourWS, AnalyticGains, PassiveFWS
@@ -182,7 +182,7 @@ class EvalController:
     def __init__(self, name: str, path: Path | None = None) -> None:
         self.name = name
         self.agent: Any = None
-        if name not in (PASSIVE, REFERENCE, V1, "AnalyticFourWS+Mz"):
+        if name not in (PASSIVE, REFERENCE, V1, WITH_MZ):
             from agents.loading import load_agent
 
             assert path is not None
@@ -267,7 +267,7 @@ def run_all(
     tasks = []
     for label, (veh, _) in vehicles.items():
         for c in controllers:
-            act = "front_rear_yaw" if c["name"] == "AnalyticFourWS+Mz" else "front_rear"
+            act = "front_rear_yaw" if c["name"] == WITH_MZ else "front_rear"
             if act == "front_rear_yaw" and not veh.has_yaw_moment:
                 continue
             tasks.append((c["name"], label, veh, act))
@@ -341,9 +341,9 @@ def run(args: argparse.Namespace, command: str) -> int:
     controllers += [{"name": n, "kind": "agent", "path": portable_path(p)} for n, p in agents.items()]
     controllers.append({"name": V1, "kind": "reference", "path": None})
     if any(v.has_yaw_moment for v, _ in vehicles.values()):
-        controllers.append({"name": "AnalyticFourWS+Mz", "kind": "reference", "path": None})
+        controllers.append({"name": WITH_MZ, "kind": "reference", "path": None})
     n_tasks = sum(
-        1 for c in controllers for v, _ in vehicles.values() if c["name"] != "AnalyticFourWS+Mz" or v.has_yaw_moment
+        1 for c in controllers for v, _ in vehicles.values() if c["name"] != WITH_MZ or v.has_yaw_moment
     )
     bar = tqdm(total=n_tasks, desc="benchmark", unit="controller x vehicle")
     try:

@@ -11,14 +11,15 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from agents.eval.report import PASSIVE, REFERENCE, WITH_MZ
 from fourws_gym.params import VehicleParams
 from fourws_gym.physics.envelope import envelope_lines, envelope_polygon
 
 COLORS = {
-    "PassiveFWS": "#1f77b4",
+    PASSIVE: "#1f77b4",
     "DualSpeedFeedforward": "#9467bd",
-    "AnalyticFourWS": "#d62728",
-    "AnalyticFourWS+Mz": "#ff7f0e",
+    REFERENCE: "#d62728",
+    WITH_MZ: "#ff7f0e",
 }
 _EXTRA = ["#2ca02c", "#17becf", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22"]
 

@@ -16,6 +16,7 @@ from typing import Any
 REFERENCE = "AnalyticFourWS"
 PASSIVE = "PassiveFWS"
 V1 = "AnalyticFourWS-v1"
+WITH_MZ = "AnalyticFourWS+Mz"  # AnalyticFourWS with the yaw-moment actuator (front_rear_yaw), a reference
 METRICS = (
     # key, header, unit scale, format, better ("min" / "max" / "absmin" / None)
     ("time_outside", "time outside S_c [%]", 100.0, "{:.1f}", "min"),
@@ -274,7 +275,7 @@ def write_report(
         "out; `spun` counts the runs that did. Best per column in **bold**. Vehicles: "
         + ", ".join(f"`{v}` ({role})" for v, role in results["vehicles"].items())
         + ": the agents were trained on the sedan with plant randomization. Every controller commands the "
-        "front overlay and the rear steer; `AnalyticFourWS+Mz` also uses the 4WDEV's yaw moment and "
+        f"front overlay and the rear steer; `{WITH_MZ}` also uses the 4WDEV's yaw moment and "
         "`AnalyticFourWS-v1` is the first release's law (both references, not part of the goals). Schema: "
         "`results.schema.json`; metrics: `fourws_gym/evaluation.py`.",
         "",
