@@ -126,7 +126,8 @@ def test_the_shipped_variants_resolve_through_their_bases() -> None:
     inno = load_config(ROOT / "configs" / "train" / "es_residual_innovation.yaml")
     assert multi.seed == 1 and len(multi.vehicles) == 4 and inno.vehicles == ["sedan"]
     assert multi.algo_kwargs == inno.algo_kwargs and multi.residual_scale == inno.residual_scale == 0.5
-    shipped = yaml.safe_load((ROOT / "agents" / "pretrained" / "es_residual_multicar_sedan" / "config.yaml").read_text())
+    shipped_dir = ROOT / "agents" / "pretrained" / "es_residual_multicar_sedan"
+    shipped = yaml.safe_load((shipped_dir / "config.yaml").read_text())
     resolved = config_dict(multi)
     for key in ("seed", "algo_kwargs", "env_kwargs", "objective", "residual_scale", "total_timesteps"):
         assert resolved[key] == shipped[key], key
