@@ -1,7 +1,8 @@
 """Smoke test of an installed (non-editable) fourws_gym, run from outside the checkout.
 
-Makes, resets and steps both envs, loads the presets, and drives a FourWS-v0 episode with
-AnalyticFourWS. Exits non-zero (an exception) on any failure.
+Makes, resets and steps both envs, loads the presets, drives a FourWS-v0 episode with
+AnalyticFourWS and the shipped agent through its env stack. Exits non-zero (an exception) on
+any failure.
 """
 
 from __future__ import annotations
@@ -49,4 +50,13 @@ for _ in range(20):
     obs, r, te, tr, info = track.step(track.action_space.sample())
 assert np.all(np.isfinite(obs))
 print(f"FourWSTrack-v0: 20 steps, progress {info['progress']:.1f} m")
+# the shipped agent loads from the installed agents package and drives its own env stack
+from agents.loading import PRETRAINED, load_agent  # noqa: E402
+from fourws_gym.evaluation import rollout  # noqa: E402
+
+assert "site-packages" in PRETRAINED.parts, PRETRAINED
+agent = load_agent(PRETRAINED / "es_residual_multicar_sedan")
+roll = rollout(agent, agent.make_env(2, vehicle="sedan", scenario="iso7401_step"), seed=0)
+assert np.all(np.isfinite(roll.reward)) and (roll.length > 100).all()
+print(f"shipped agent from {PRETRAINED}: {int(roll.length[0])} steps of iso7401_step")
 print("installed package OK:", pkg.parent, file=sys.stderr)

@@ -13,7 +13,7 @@ import yaml
 
 import fourws_gym as fw
 from agents.eval.benchmark import PRETRAINED, main
-from agents.eval.report import baseline_goals, evaluate_goals
+from agents.eval.report import baseline_goals, criteria_met, evaluate_goals
 from agents.loading import load_agent, load_policy
 from fourws_gym.config import to_dict
 from fourws_gym.envs import FourWSVectorEnv
@@ -194,6 +194,16 @@ def test_goal_criteria_pass_and_fail_as_specified() -> None:
         suite,
     )
     assert unseen["time_outside"]["pass"] and unseen["max_sideslip"]["pass"] and unseen["straight_drift"]["pass"]
+    assert criteria_met(ok) == (6, 6) and criteria_met(bad) == (0, 6)
+
+
+def test_a_criterion_the_suite_cannot_judge_is_not_applicable() -> None:
+    """Without ISO 7401 in the suite the steady-state criterion is n/a: neither met nor
+    missed (a user's suite of their own maneuvers is judged on what it holds)."""
+    table = _table({"a": {"time_outside": 0.04}}, {"a": {"time_outside": 0.10}})
+    goals = evaluate_goals("agent", "sedan", "trained", table, ("a",))
+    assert goals["steady_state_yaw"]["pass"] is None and "n/a" in goals["steady_state_yaw"]["detail"]
+    assert criteria_met(goals) == (5, 5)
 
 
 def test_honest_metrics_count_a_spin_as_outside_to_the_end() -> None:

@@ -43,7 +43,16 @@ import numpy as np
 
 from agents.common.cli import add_agent, add_out, add_seeds, add_vehicle, parser, run_main
 from agents.common.rundir import versions
-from agents.eval.report import PASSIVE, REFERENCE, V1, WITH_MZ, baseline_goals, evaluate_goals, write_report
+from agents.eval.report import (
+    PASSIVE,
+    REFERENCE,
+    V1,
+    WITH_MZ,
+    baseline_goals,
+    criteria_met,
+    evaluate_goals,
+    write_report,
+)
 from agents.loading import PRETRAINED
 from fourws_gym import maneuvers as M
 from fourws_gym.controllers import AnalyticFourWS, AnalyticGains, PassiveFWS
@@ -410,8 +419,8 @@ def run(args: argparse.Namespace, command: str) -> int:
         )
     for a, per_veh in goals.items():
         for vname, crits in per_veh.items():
-            met = sum(c["pass"] for c in crits.values())
-            print(f"  {a} on {vname}: {met}/{len(crits)} goal criteria met")
+            met, judged = criteria_met(crits)
+            print(f"  {a} on {vname}: {met}/{judged} goal criteria met")
     return 0
 
 

@@ -96,7 +96,7 @@ def evaluate_goals(
     row = _m(table, agent, vehicle, "iso7401_step") if "iso7401_step" in suite else None
     sse = None if row is None else row["steady_state_yaw_error"]
     out["steady_state_yaw"] = {
-        "pass": sse is not None and abs(sse) <= 0.10 * f,
+        "pass": None if row is None else (sse is not None and abs(sse) <= 0.10 * f),
         "criterion": f"steady-state yaw rate within {10 * f:g} % of r_ref (ISO 7401, linear range)",
         "detail": "n/a (no ISO 7401 in the suite)"
         if row is None
@@ -121,6 +121,13 @@ def evaluate_goals(
     return out
 
 
+def criteria_met(goals: dict[str, dict[str, Any]]) -> tuple[int, int]:
+    """(criteria met, criteria the suite could judge) of :func:`evaluate_goals`' result: a
+    criterion whose case is not in the suite ("pass" None) is n/a, neither met nor missed."""
+    judged = [c["pass"] for c in goals.values() if c["pass"] is not None]
+    return sum(judged), len(judged)
+
+
 def baseline_goals(vehicle: str, table: Table, suite: Sequence[str], friction_drop: Sequence[str]) -> dict[str, Any]:
     """The baseline issue's goals for AnalyticFourWS on ``vehicle``: no spin-out on any case and
     seed; never worse than PassiveFWS on time outside S_c and max |beta| (ties within 2 % +
@@ -143,6 +150,10 @@ def baseline_goals(vehicle: str, table: Table, suite: Sequence[str], friction_dr
                 bad.append(f"time outside {a['time_outside']:.3g} not below v1's {v1['time_outside']:.3g}")
         rows.append({"scenario": s, "pass": not bad, "detail": "; ".join(bad) or "met", "better_than_v1": better_v1})
     return {"pass": all(r["pass"] for r in rows), "rows": rows}
+
+
+def _verdict(passed: bool | None) -> str:
+    return "n/a" if passed is None else ("yes" if passed else "**no**")
 
 
 def _fmt(v: Any, scale: float, fmt: str) -> str:
@@ -236,7 +247,7 @@ def summary_table(results: dict[str, Any], table: Table) -> list[str]:
             rows = [table[(name, veh, s)] for s in [*suite, "straight"]]
             spun, n = sum(r["n_spun"] for r in rows), sum(r["n"] for r in rows)
             goals = results["goals"].get(name, {}).get(veh)
-            met = f"{sum(g['pass'] for g in goals.values())}/{len(goals)}" if goals else "-"
+            met = "{}/{}".format(*criteria_met(goals)) if goals else "-"
             passed = series.get((name, veh))
             cells = [
                 f"`{name}`" if c["kind"] == "agent" else name,
@@ -297,7 +308,7 @@ def write_report(
         for veh, role in results["vehicles"].items():
             for crit in results["goals"][agent][veh].values():
                 lines.append(
-                    f"| {veh} ({role}) | {crit['criterion']} | {'yes' if crit['pass'] else '**no**'} | "
+                    f"| {veh} ({role}) | {crit['criterion']} | {_verdict(crit['pass'])} | "
                     f"{crit['detail']} |"
                 )
         lines.append("")
