@@ -396,3 +396,32 @@ def test_vehicle_list_longer_than_the_sub_envs_is_refused() -> None:
 
     with pytest.raises(ValueError, match="3 vehicles for 2 sub-envs"):
         make_vec_env(2, {"vehicle": ["sedan", "4wdev", "sedan"]})
+
+
+@pytest.mark.parametrize("hidden", [0, 4, 16])
+@pytest.mark.parametrize("gate_kind", ["none", "margin", "margin+innovation"])
+def test_compiled_population_residual_equals_the_numpy_definition(hidden: int, gate_kind: str) -> None:
+    """The ES batch's compiled forward pass (one pass over the rows: normalization, both MLP
+    passes sharing W1's even and odd partial sums, the mirror, the gate, rows gated to 0
+    skipped) equals population_residual_reference to 1e-12, on the innovation observation,
+    an ignored input (sd inf) and rows far inside S_c (gate 0)."""
+    from agents.es.policy import population_residual, population_residual_reference
+    from fourws_gym.spec import FOURWS_OBS_INNOVATION
+
+    rng = np.random.default_rng(hidden)
+    P, E, n_obs, n_act = 5, 7, len(FOURWS_OBS_INNOVATION), 2
+    thetas = 0.5 * rng.standard_normal((P, n_params(n_obs, hidden, n_act)))
+    obs = rng.uniform(-3.0, 3.0, (P, E, n_obs)).astype(np.float32)
+    k = FOURWS_OBS_INNOVATION.index("envelope_margin_hat")
+    obs[:, ::2, k] = 0.9  # far inside: the margin gate is 0 there
+    mu, sd = 0.1 * rng.standard_normal(n_obs), 0.5 + np.abs(rng.standard_normal(n_obs))
+    mu[FOURWS_OBS_INNOVATION.mirror_signs < 0] = 0.0
+    sd[0] = np.inf
+    gate = {"none": None, "margin": gate_for((0.15, 0.35), n_obs),
+            "margin+innovation": gate_for((0.15, 0.35), n_obs, (0.08, 0.2))}[gate_kind]
+    got = population_residual(thetas, obs, mu, sd, hidden, n_act, gate)
+    want = population_residual_reference(thetas, obs.astype(np.float64), mu, sd, hidden, n_act, gate)
+    np.testing.assert_allclose(got, want, rtol=0.0, atol=1e-12)
+    assert np.abs(want).max() > 0.05  # the residual acts
+    if gate is not None:
+        assert (want[:, ::2] == 0.0).all() or gate_kind == "margin+innovation"

@@ -16,17 +16,19 @@ is one trained member behind the SB3 ``predict`` interface.
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from agents.common.rundir import atomic_path
-from fourws_gym.mirror import mirror_observation
+from fourws_gym.mirror import OBS_MIRROR, OBS_MIRROR_INNOVATION, mirror_observation
 
 __all__ = [
     "Gate", "MLPResidual", "find_es_policy", "gate_factor", "gate_for", "init_theta", "n_params",
-    "population_residual", "unpack",
+    "population_residual", "population_residual_reference", "unpack",
 ]
 
 
@@ -108,22 +110,126 @@ def gate_factor(obs: np.ndarray, gate: Gate | None) -> np.ndarray | float:
     return g
 
 
-def population_residual(
+def population_residual_reference(
     thetas: np.ndarray, obs: np.ndarray, mu: np.ndarray, sd: np.ndarray, hidden: int, n_act: int,
     gate: Gate | None = None,
 ) -> np.ndarray:
-    """Mirror-symmetric residuals of P members on their own E observations each.
-
-    :param thetas: (P, D) parameters
-    :param obs: (P, E, n_obs) FourWS-v0 observations
-    :param mu: observation mean (mirror-odd components 0), (n_obs,)
-    :param sd: observation scale, (n_obs,)
-    :param gate: :func:`gate_for`'s gate on the envelope margin, or None
-    :return: (P, E, n_act) residual actions in [-1, 1]
-    """
+    """:func:`population_residual` in numpy (the definition; the tests compare the kernel with
+    it)."""
     p = unpack(thetas, obs.shape[-1], hidden, n_act)
     x = np.clip((obs - mu) / sd, -10.0, 10.0)
     return 0.5 * (_forward(p, x) - _forward(p, mirror_observation(x))) * gate_factor(obs, gate)
+
+
+@njit(cache=True, inline="always")
+def _tanh(v: float) -> float:
+    """tanh through one exp: (1 - e^(-2|v|)) / (1 + e^(-2|v|)) with v's sign (absolute error
+    below 1e-15; a third of math.tanh's cost here)."""
+    t = math.exp(-2.0 * abs(v))
+    y = (1.0 - t) / (1.0 + t)
+    return y if v >= 0.0 else -y
+
+
+@njit(cache=True)
+def _residual_rows(
+    w1t: np.ndarray, rest: np.ndarray, obs: np.ndarray, episodes: int, mu: np.ndarray, sd: np.ndarray,
+    odd: np.ndarray, hidden: int, n_act: int, gate: np.ndarray, out: np.ndarray,
+) -> None:
+    """Row i = p x episodes + e of ``obs`` (N, n_obs) gets member p's mirror-symmetric,
+    gated residual 0.5 (f(x) - f(M x)) g in ``out`` (N, n_act).
+
+    ``w1t`` (P, n_obs, hidden): each member's W1 transposed; ``rest`` (P, *): b1, W2 (n_act,
+    n_in), b2; ``odd``: 1 for the components the mirror flips. The hidden pre-activations of x
+    and of M x share their even and odd partial sums, so one pass over W1 serves both. A row
+    whose gate g is 0 gets 0 without evaluating the MLP. ``gate``: [] (none), [i, full, off]
+    or [i, full, off, j, innovation_off, innovation_full]."""
+    n, n_obs = obs.shape
+    n_in = hidden if hidden > 0 else n_obs
+    even_acc = np.empty(n_in)
+    odd_acc = np.empty(n_in)
+    h = np.empty(n_in)
+    hm = np.empty(n_in)
+    for i in range(n):
+        g = 1.0
+        if gate.shape[0] >= 3:
+            g = min(max((gate[2] - obs[i, int(gate[0])]) / (gate[2] - gate[1]), 0.0), 1.0)
+            if gate.shape[0] == 6:
+                gi = min(max((abs(obs[i, int(gate[3])]) - gate[4]) / (gate[5] - gate[4]), 0.0), 1.0)
+                g = max(g, gi)
+        if g == 0.0:
+            for a in range(n_act):
+                out[i, a] = 0.0
+            continue
+        p = i // episodes
+        for k in range(n_in):
+            even_acc[k] = 0.0
+            odd_acc[k] = 0.0
+        if hidden > 0:
+            for j in range(n_obs):
+                v = min(max((obs[i, j] - mu[j]) / sd[j], -10.0), 10.0)
+                if odd[j]:
+                    for k in range(hidden):
+                        odd_acc[k] += w1t[p, j, k] * v
+                else:
+                    for k in range(hidden):
+                        even_acc[k] += w1t[p, j, k] * v
+            for k in range(hidden):
+                h[k] = _tanh(even_acc[k] + odd_acc[k] + rest[p, k])
+                hm[k] = _tanh(even_acc[k] - odd_acc[k] + rest[p, k])
+            w2 = hidden
+        else:
+            for j in range(n_obs):
+                v = min(max((obs[i, j] - mu[j]) / sd[j], -10.0), 10.0)
+                h[j] = v
+                hm[j] = -v if odd[j] else v
+            w2 = 0
+        b2 = w2 + n_act * n_in
+        for a in range(n_act):
+            acc = 0.0
+            accm = 0.0
+            base = w2 + a * n_in
+            for k in range(n_in):
+                acc += rest[p, base + k] * h[k]
+                accm += rest[p, base + k] * hm[k]
+            out[i, a] = 0.5 * (_tanh(acc + rest[p, b2 + a]) - _tanh(accm + rest[p, b2 + a])) * g
+
+
+def _gate_row(gate: Gate | None) -> np.ndarray:
+    return np.zeros(0) if gate is None else np.asarray(gate, dtype=np.float64)
+
+
+def population_residual(
+    thetas: np.ndarray, obs: np.ndarray, mu: np.ndarray, sd: np.ndarray, hidden: int, n_act: int,
+    gate: Gate | None = None, out: np.ndarray | None = None,
+) -> np.ndarray:
+    """Mirror-symmetric residuals of P members on their own E observations each, in one
+    compiled pass over the rows (normalization, both MLP passes, mirror, gate).
+
+    :param thetas: (P, D) parameters
+    :param obs: (P, E, n_obs) FourWS-v0 observations (float32 or float64)
+    :param mu: observation mean (mirror-odd components 0), (n_obs,)
+    :param sd: observation scale, (n_obs,)
+    :param gate: :func:`gate_for`'s gate on the envelope margin, or None
+    :param out: optional (P, E, n_act) float64 output array (reused between calls)
+    :return: (P, E, n_act) residual actions in [-1, 1]
+    """
+    P, E, n_obs = obs.shape
+    signs = OBS_MIRROR_INNOVATION if n_obs == len(OBS_MIRROR_INNOVATION) else OBS_MIRROR
+    thetas = np.asarray(thetas, dtype=np.float64)
+    if hidden > 0:
+        w1t = np.ascontiguousarray(thetas[:, : hidden * n_obs].reshape(P, hidden, n_obs).transpose(0, 2, 1))
+        rest = np.ascontiguousarray(thetas[:, hidden * n_obs :])
+    else:
+        w1t = np.zeros((P, n_obs, 0))
+        rest = np.ascontiguousarray(thetas)
+    if out is None:
+        out = np.empty((P, E, n_act))
+    _residual_rows(
+        w1t, rest, obs.reshape(P * E, n_obs), E, np.asarray(mu, dtype=np.float64),
+        np.asarray(sd, dtype=np.float64), (signs < 0).astype(np.bool_), int(hidden), int(n_act),
+        _gate_row(gate), out.reshape(P * E, n_act),
+    )
+    return out
 
 
 class MLPResidual:
