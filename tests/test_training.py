@@ -253,13 +253,17 @@ def _kill_and_resume(path: Path, runs: Path, env: dict, kill: str, at: int) -> t
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("algo", "kill"), [("ppo", "timer"), ("ppo", "save"), ("sac", "timer")])
+@pytest.mark.parametrize(
+    ("algo", "kill"), [("ppo", "timer"), ("ppo", "save"), ("sac", "timer"), ("ppo_lagrangian", "timer")]
+)
 def test_killed_run_resumes_exactly(tmp_path: Path, algo: str, kill: str) -> None:
     """A run killed with SIGKILL (at a random time, or inside a checkpoint save) and resumed
     with --resume ends as the uninterrupted run: the same env steps, PPO updates, episodes
     started per sub-env (none driven twice) and the same final parameters, bit for bit."""
-    if algo == "ppo":
-        cfg = {**TINY_PPO, "total_timesteps": 4096, "eval_interval": 1024, "resume_interval_s": 0.0}
+    if algo in ("ppo", "ppo_lagrangian"):
+        cfg = {**TINY_PPO, "algo": algo, "total_timesteps": 4096, "eval_interval": 1024, "resume_interval_s": 0.0}
+        if algo == "ppo_lagrangian":  # a limit below the cost: lambda moves at every rollout
+            cfg["algo_kwargs"] = {**TINY_PPO["algo_kwargs"], "cost_limit": 0.0, "lambda_lr": 2.0}
     else:
         cfg = {
             **TINY_PPO,
@@ -391,3 +395,53 @@ def test_user_reward_wrapper_is_what_ppo_trains_on(tmp_path: Path, monkeypatch: 
     rows = (run / "eval.csv").read_text().splitlines()
     assert len(rows) >= 2
     assert float(rows[1].split(",")[1]) > 2.0
+
+
+def test_ppo_lagrangian_penalizes_the_cost_with_an_adapted_multiplier(tmp_path: Path) -> None:
+    """algo: ppo_lagrangian: the reward PPO collects is r - lambda c with info["cost"], and
+    lambda follows the projected dual step after every rollout (from 0, with a cost limit of 0
+    it grows by lambda_lr x the rollout's mean cost)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from agents.sb3.lagrangian import CostPenalty
+    from agents.sb3.train import _layer, train_sb3
+
+    cfg_d = {**TINY_PPO, "algo": "ppo_lagrangian", "total_timesteps": 1024, "vec_normalize": False,
+             "eval_interval": 100_000,
+             "env_kwargs": {"curriculum": {"episode_duration": 3.0, "steer_level": [3.0, 4.5]}},
+             "algo_kwargs": {**TINY_PPO["algo_kwargs"], "cost_limit": 0.0, "lambda_lr": 3.0, "lambda_init": 0.0}}
+    cfg = load_config(write(tmp_path, cfg_d))
+    seen: list[tuple[float, np.ndarray, list[dict]]] = []  # type: ignore[type-arg]
+
+    class Record(BaseCallback):
+        def _on_step(self) -> bool:
+            lam = _layer(self.training_env, CostPenalty).lam
+            seen.append((lam, np.array(self.locals["rewards"]), list(self.locals["infos"])))
+            return True
+
+    run = tmp_path / "run"
+    (run / "checkpoints").mkdir(parents=True)
+    (run / "config.yaml").write_text(yaml.safe_dump(config_dict(cfg)))
+    train_sb3(cfg, run, progress_bar=False, callbacks=[Record()])
+    lams = [lam for lam, _, _ in seen]
+    assert lams[0] == 0.0 and lams[-1] > 0.0  # the multiplier moved up (the car was outside S_c)
+    n_steps, n_envs = cfg.algo_kwargs["n_steps"], cfg.n_envs
+    first = seen[:n_steps]
+    cost = np.array([[i["cost"] for i in infos] for _, _, infos in first])
+    assert lams[n_steps] == pytest.approx(3.0 * cost.mean())  # one dual step after rollout 1
+    for lam, rew, infos in seen:
+        raw = np.array([i["unpenalized_reward"] for i in infos])
+        c = np.array([i["cost"] for i in infos])
+        np.testing.assert_allclose(rew, raw - lam * c, rtol=1e-6, atol=1e-6)
+    assert n_envs == 2
+
+
+def test_tqc_trains_and_loads(tmp_path: Path) -> None:
+    cfg = {**TINY_PPO, "algo": "tqc", "total_timesteps": 600, "eval_interval": 100_000,
+           "algo_kwargs": {"learning_starts": 200, "batch_size": 64, "buffer_size": 2000, "gradient_steps": 1,
+                           "top_quantiles_to_drop_per_net": 2, "policy_kwargs": {"net_arch": [16, 16]}}}
+    runs = tmp_path / "runs"
+    assert main(["--config", str(write(tmp_path, cfg)), "--out", str(runs), "--no-progress-bar"]) == 0
+    policy = load_policy(_run_dir(runs) / "final")
+    action, _ = policy.predict(np.zeros((3, 16), dtype=np.float32))
+    assert action.shape == (3, 2) and np.all(np.abs(action) <= 1)

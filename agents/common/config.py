@@ -32,7 +32,7 @@ __all__ = [
     "resolve",
 ]
 
-SB3_ALGOS = ("ppo", "sac")
+SB3_ALGOS = ("ppo", "sac", "tqc", "ppo_lagrangian")  # the keys of agents.sb3.args.ALGORITHMS
 ALGOS = (*SB3_ALGOS, "es")
 
 
@@ -73,7 +73,8 @@ class TrainConfig:
     """The keys every training config has (the YAML's keys; unknown keys are errors).
 
     :param env_id: only ``FourWS-v0`` (FourWSTrack-v0 trains through its own Gymnasium API)
-    :param algo: ``ppo``, ``sac`` (:class:`SB3Config`) or ``es`` (:class:`ESConfig`)
+    :param algo: ``ppo``, ``sac``, ``tqc``, ``ppo_lagrangian`` (:class:`SB3Config`) or ``es``
+        (:class:`ESConfig`)
     :param total_timesteps: environment steps in total
     :param seed: run seed (sub-env i of the training env: seed + i; the model's seed)
     :param resume_interval_s: wall-clock seconds between resume checkpoints (each holds the
@@ -162,7 +163,8 @@ class TrainConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class SB3Config(TrainConfig):
-    """A stable-baselines3 run (``algo: ppo`` or ``sac``): :class:`TrainConfig`'s keys and
+    """A stable-baselines3 / sb3-contrib run (``algo: ppo``, ``sac``, ``tqc``, ``ppo_lagrangian``):
+    :class:`TrainConfig`'s keys and
 
     :param n_envs: parallel sub-envs of the training env (one batched vector env)
     :param torch_threads: torch CPU threads (1: several times faster for small MLPs on 2 cores)

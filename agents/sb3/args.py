@@ -15,7 +15,10 @@ from typing import Any
 
 from fourws_gym.config import check_choice, check_int, check_range, from_dict
 
-__all__ = ["ACTIVATIONS", "ALGORITHMS", "PPOArgs", "PolicyKwargs", "SACArgs", "algo_class", "parse_algo_kwargs"]
+__all__ = [
+    "ACTIVATIONS", "ALGORITHMS", "ON_POLICY", "PPOArgs", "PPOLagrangianArgs", "PolicyKwargs", "SACArgs", "TQCArgs",
+    "algo_class", "parse_algo_kwargs",
+]
 
 ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu", "silu", "gelu")
 
@@ -256,11 +259,58 @@ class SACArgs(_Common):
         return out
 
 
-ALGORITHMS: dict[str, tuple[str, type[PPOArgs] | type[SACArgs]]] = {
+@dataclass(frozen=True)
+class PPOLagrangianArgs(PPOArgs):
+    """PPO-Lagrangian (:mod:`agents.sb3.lagrangian`): PPO's arguments plus the cost constraint
+    on ``info["cost"]`` (1 outside S_c). The reward PPO sees is r - lambda c; after every
+    rollout lambda <- max(0, lambda + lambda_lr (mean cost per step - cost_limit)).
+
+    :param cost_limit: the allowed share of steps outside S_c [-]
+    :param lambda_lr: the multiplier's step size per rollout [reward per unit of cost]
+    :param lambda_init: the multiplier at the start [reward per unit of cost]
+    """
+
+    cost_limit: float = 0.04
+    lambda_lr: float = 0.5
+    lambda_init: float = 0.0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_range("cost_limit", self.cost_limit, 0.0, 1.0)
+        check_range("lambda_lr", self.lambda_lr, 0.0, 1.0e3)
+        check_range("lambda_init", self.lambda_init, 0.0, 1.0e3)
+
+    def to_sb3(self) -> dict[str, Any]:
+        out = super().to_sb3()
+        for name in ("cost_limit", "lambda_lr", "lambda_init"):
+            out.pop(name)
+        return out
+
+
+@dataclass(frozen=True)
+class TQCArgs(SACArgs):
+    """sb3-contrib TQC arguments: SAC's plus the truncation of the critics' quantiles.
+
+    :param top_quantiles_to_drop_per_net: quantiles dropped per critic, >= 0
+    """
+
+    top_quantiles_to_drop_per_net: int | None = None
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.top_quantiles_to_drop_per_net is not None:
+            check_int("top_quantiles_to_drop_per_net", self.top_quantiles_to_drop_per_net, 0, 100)
+
+
+AlgoArgs = PPOArgs | SACArgs
+ALGORITHMS: dict[str, tuple[str, type[AlgoArgs]]] = {
     "ppo": ("stable_baselines3:PPO", PPOArgs),
     "sac": ("stable_baselines3:SAC", SACArgs),
+    "tqc": ("sb3_contrib:TQC", TQCArgs),
+    "ppo_lagrangian": ("stable_baselines3:PPO", PPOLagrangianArgs),
 }
 """The SB3 algorithms a config may name: ``algo`` -> (entry point of the class, its arguments)."""
+ON_POLICY = ("ppo", "ppo_lagrangian")
 
 
 def algo_class(algo: str) -> Any:
@@ -271,12 +321,12 @@ def algo_class(algo: str) -> Any:
     return resolve(ALGORITHMS[algo][0])
 
 
-def parse_algo_kwargs(algo: str, data: dict[str, Any], n_envs: int, where: str) -> PPOArgs | SACArgs:
+def parse_algo_kwargs(algo: str, data: dict[str, Any], n_envs: int, where: str) -> AlgoArgs:
     """Validate ``algo_kwargs`` of ``algo`` (a key of :data:`ALGORITHMS`); ``ValueError``
     naming the key."""
     check_choice("algo", algo, ALGORITHMS)
     cls = ALGORITHMS[algo][1]
-    args: PPOArgs | SACArgs = from_dict(cls, data, f"{where}: algo_kwargs")
+    args: AlgoArgs = from_dict(cls, data, f"{where}: algo_kwargs")
     try:
         args.check_with(n_envs)
     except ValueError as exc:

@@ -107,7 +107,8 @@ def _sniff_algo(path: Path) -> str:
     with zipfile.ZipFile(path) as zf:
         data = json.loads(zf.read("data"))
     policy_class = str(data.get("policy_class", {}).get(":serialized:", "")) + json.dumps(data.get("policy_class"))
-    return "sac" if "sac" in policy_class.lower() else "ppo"
+    policy_class = policy_class.lower()
+    return "tqc" if "tqc" in policy_class else ("sac" if "sac" in policy_class else "ppo")
 
 
 def load_sb3_policy(path: Path, name: str | None = None) -> tuple[NormalizedPolicy, dict[str, Any], str]:

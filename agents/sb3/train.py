@@ -28,7 +28,7 @@ from agents.common.config import SB3Config
 from agents.common.objective import is_better
 from agents.common.rundir import append_eval_row, plot_learning_curve, rewind_records
 from agents.common.validation import check_env, make_env, validate_policy
-from agents.sb3.args import algo_class, parse_algo_kwargs
+from agents.sb3.args import ON_POLICY, PPOLagrangianArgs, algo_class, parse_algo_kwargs
 from agents.sb3.checkpoint import env_state, latest_checkpoint, load_checkpoint, save_checkpoint
 from agents.sb3.policy import NormalizedPolicy
 from agents.sb3.vec_env import Sb3VecEnv
@@ -67,6 +67,11 @@ def build_env(cfg: SB3Config, seed_offset: int = 0) -> Any:
 
     venv = make_env(cfg, cfg.n_envs, AutoresetMode.SAME_STEP)
     env: Any = Sb3VecEnv(venv, seed=cfg.seed + seed_offset, info_keys=cfg.info_keys)
+    args = parse_algo_kwargs(cfg.algo, cfg.algo_kwargs, cfg.n_envs, "config")
+    if isinstance(args, PPOLagrangianArgs):
+        from agents.sb3.lagrangian import CostPenalty
+
+        env = CostPenalty(env, args.lambda_init)
     env = VecMonitor(env)
     if cfg.vec_normalize:
         gamma = float(cfg.algo_kwargs.get("gamma", 0.99))
@@ -90,7 +95,7 @@ def make_callbacks(cfg: SB3Config, run: Path, env: Any, resumed: dict[str, Any] 
     """
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
-    is_ppo = cfg.algo == "ppo"
+    is_ppo = cfg.algo in ON_POLICY
     state: dict[str, Any] = {"next_numbered": cfg.checkpoint_interval, "next_eval": cfg.eval_interval, "best": None}
     if resumed:
         state.update(resumed)
@@ -214,10 +219,17 @@ def train_sb3(
             **algo_kwargs(cfg),
         )
     remaining = cfg.total_timesteps - int(model.num_timesteps)
+    extra = list(callbacks or [])
+    args = parse_algo_kwargs(cfg.algo, cfg.algo_kwargs, cfg.n_envs, "config")
+    if isinstance(args, PPOLagrangianArgs):
+        from agents.sb3.lagrangian import CostPenalty, LagrangeUpdate
+
+        penalty = _layer(env, CostPenalty)
+        extra.insert(0, LagrangeUpdate(penalty, args.cost_limit, args.lambda_lr))
     if remaining > 0:
         model.learn(
             total_timesteps=remaining,
-            callback=[make_callbacks(cfg, run, env, resumed), *(callbacks or [])],
+            callback=[make_callbacks(cfg, run, env, resumed), *extra],
             reset_num_timesteps=resume_from is None,
             progress_bar=progress_bar,
             tb_log_name=cfg.algo,
@@ -236,6 +248,16 @@ def train_sb3(
     }))
     env.close()
     return final
+
+
+def _layer(env: Any, cls: type) -> Any:
+    """The first layer of type ``cls`` in an SB3 env's wrapper chain."""
+    e = env
+    while e is not None:
+        if isinstance(e, cls):
+            return e
+        e = getattr(e, "venv", None)
+    raise ValueError(f"the training env has no {cls.__name__} layer")
 
 
 def _episode_counters(env: Any) -> list[int] | None:
