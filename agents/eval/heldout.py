@@ -33,7 +33,7 @@ from agents.common.cli import add_agent, add_out, add_vehicle, parser, run_main
 from agents.common.objective import Objective, episode_stats, validation_metrics
 from agents.loading import Agent, load_agent
 
-__all__ = ["HELDOUT_SEED", "compare", "figures", "objective_of", "select"]
+__all__ = ["HELDOUT_SEED", "compare", "figures", "heldout_figures", "objective_of", "select"]
 
 HELDOUT_SEED = 30_000
 DEFAULT_VEHICLES = ("sedan", "4wdev")
@@ -50,26 +50,35 @@ def figures(roll: Any, objective: Objective) -> tuple[dict[str, float], np.ndarr
     return validation_metrics(roll, objective), episode_stats(roll).reward_per_step
 
 
+def heldout_figures(
+    policy: Any, make_env: Any, vehicle: str, episodes: int, actuators: str, objective: Objective
+) -> tuple[dict[str, float], np.ndarray]:
+    """``policy`` on the held-out episodes (seeds 30 000 + k) of ``vehicle`` in
+    ``make_env(n, vehicle=..., scenario="random", randomize_vehicle=True, actuators=...)``:
+    its figures and each episode's reward per step."""
+    from fourws_gym.evaluation import rollout
+
+    seeds = [HELDOUT_SEED + k for k in range(episodes)]
+    env = make_env(episodes, vehicle=vehicle, scenario="random", randomize_vehicle=True, actuators=actuators)
+    try:
+        return figures(rollout(policy, env, seed=seeds), objective)
+    finally:
+        env.close()
+
+
 def compare(agent_path: str | Path, vehicle: str = "sedan", episodes: int = 256) -> dict[str, Any]:
     """Agent and AnalyticFourWS on the same held-out episodes of ``vehicle``."""
     from fourws_gym.controllers import AnalyticFourWS
     from fourws_gym.envs import FourWSVectorEnv
-    from fourws_gym.evaluation import rollout
 
     agent = load_agent(agent_path)
     objective = objective_of(agent)
-    seeds = [HELDOUT_SEED + k for k in range(episodes)]
     actuators = "front_rear"
     if agent.config is not None:
         actuators = agent.config.env_kwargs.get("actuators", actuators)
-    env = agent.make_env(episodes, vehicle=vehicle, scenario="random", randomize_vehicle=True, actuators=actuators)
-    a, a_ep = figures(rollout(agent, env, seed=seeds), objective)
-    env.close()
-    base_env = FourWSVectorEnv(
-        episodes, vehicle=vehicle, scenario="random", randomize_vehicle=True, actuators=actuators
-    )
-    b, b_ep = figures(rollout(AnalyticFourWS(vehicle, actuators), base_env, seed=seeds), objective)
-    base_env.close()
+    a, a_ep = heldout_figures(agent, agent.make_env, vehicle, episodes, actuators, objective)
+    base = AnalyticFourWS(vehicle, actuators)
+    b, b_ep = heldout_figures(base, FourWSVectorEnv, vehicle, episodes, actuators, objective)
     d = a_ep - b_ep
     return {
         "vehicle": vehicle,
