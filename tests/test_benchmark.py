@@ -296,3 +296,21 @@ def test_shipped_agent_loads_with_pinned_versions_and_runs(agent: str) -> None:
     # and through its own env stack, as the benchmark runs it
     roll = rollout(agent, agent.make_env(4, scenario="random"), seed=0)
     assert np.all(np.isfinite(roll.reward)) and (roll.length > 100).all()
+
+
+def test_the_time_outside_limit_is_set_from_the_foresight_bound() -> None:
+    """limit = baseline - share x (baseline - bound), share 0.5 on the trained car and 0.25 on
+    an unseen one: with bound 0 it is today's 0.5 / 0.75 x the baseline."""
+    from agents.eval.report import time_outside_limit
+
+    assert time_outside_limit(0.2, 0.0, "trained") == pytest.approx(0.5 * 0.2)
+    assert time_outside_limit(0.2, 0.0, "unseen") == pytest.approx(0.75 * 0.2)
+    assert time_outside_limit(0.2, 0.11, "trained") == pytest.approx(0.155)
+    assert time_outside_limit(0.2, 0.11, "unseen") == pytest.approx(0.1775)
+    assert time_outside_limit(0.2, 0.3, "trained") == pytest.approx(0.2)  # a bound above the baseline: no room
+    table = _table({"a": {"time_outside": 0.15}}, {"a": {"time_outside": 0.20}})
+    assert not evaluate_goals("agent", "sedan", "trained", table, ("a",))["time_outside"]["pass"]  # > 0.1
+    assert evaluate_goals("agent", "sedan", "trained", table, ("a",), {"a": 0.11})["time_outside"]["pass"]
+    worse = _table({"a": {"time_outside": 0.16}}, {"a": {"time_outside": 0.20}})
+    assert not evaluate_goals("agent", "sedan", "trained", worse, ("a",), {"a": 0.11})["time_outside"]["pass"]
+    assert evaluate_goals("agent", "sedan", "unseen", worse, ("a",), {"a": 0.11})["time_outside"]["pass"]

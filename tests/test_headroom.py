@@ -30,10 +30,22 @@ def test_search_finds_less_time_outside_on_a_friction_drop() -> None:
     assert d.shape == (len(t), 2) and t[0] == r["correction_from_s"] > 0 and np.abs(d).max() > 0.0
 
 
-def test_cli_rejects_an_initial_std_out_of_range(capsys) -> None:  # type: ignore[no-untyped-def]
-    """A bad --init-std is a clear error naming the flag, before any search runs."""
+def test_the_bounds_record_is_the_least_of_its_searches_per_seed(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """fourws headroom --quick writes a record: per vehicle, case and seed the baseline's own
+    figures and the least time outside of the portfolio's searches (within the yaw
+    criterion), the case's bound their mean; read_bounds gives vehicle -> case -> bound."""
+    import json
+
+    from agents.eval.report import read_bounds
     from agents.tools.headroom import main
 
-    assert main(["--init-std", "0", "--generations", "1"]) == 2
-    err = capsys.readouterr().err
-    assert "--init-std" in err and "0" in err
+    assert main(["--quick", "--vehicle", "sedan", "--scenario", "friction_drop", "--seeds", "2",
+                 "--out", str(tmp_path)]) == 0
+    record = json.loads((tmp_path / "headroom.json").read_text())
+    case = record["bounds"]["sedan"]["friction_drop"]
+    assert [p["seed"] for p in case["per_seed"]] == [0, 1] and case["yaw_ratio"] == 1.1
+    for p in case["per_seed"]:
+        assert p["bound"] == min(p["searches"]) <= p["baseline_time_outside"]
+    assert case["bound"] == np.mean([p["bound"] for p in case["per_seed"]])
+    assert read_bounds(tmp_path / "headroom.json") == {"sedan": {"friction_drop": case["bound"]}}
+    assert read_bounds(tmp_path / "none.json") == {}

@@ -51,6 +51,7 @@ from agents.eval.report import (
     baseline_goals,
     criteria_met,
     evaluate_goals,
+    read_bounds,
     write_report,
 )
 from agents.loading import PRETRAINED
@@ -147,6 +148,7 @@ SCHEMA: dict[str, Any] = {
             },
         },
         "goals": {"type": "object", "description": "agent -> vehicle -> criterion -> {pass, detail}"},
+        "bounds": {"type": "object", "description": "vehicle -> case -> foresight bound of the time outside S_c"},
         "baseline_goals": {"type": "object", "description": "vehicle -> {pass, rows}"},
         "sis": {"type": "object", "description": "vehicle -> measured A (FMVSS 126) and the linear one"},
         "fmvss126_series": {"type": "array", "description": "the whole series per controller and vehicle"},
@@ -364,7 +366,11 @@ def run(args: argparse.Namespace, command: str) -> int:
     roles = {label: role for label, (_, role) in vehicles.items()}
     figures = {} if args.no_figures else _figures(out, episodes, vehicles, seeds)
     agent_names = list(agents)
-    goals = {a: {veh: evaluate_goals(a, veh, roles[veh], table, labels) for veh in vehicles} for a in agent_names}
+    bounds = read_bounds()
+    goals = {
+        a: {veh: evaluate_goals(a, veh, roles[veh], table, labels, bounds.get(veh, {})) for veh in vehicles}
+        for a in agent_names
+    }
     drops = [s for s in labels if s in FRICTION_DROP_SCENARIOS]
     bgoals = {veh: baseline_goals(veh, table, labels, drops) for veh in vehicles}
     sis: dict[str, dict[str, Any]] = {}
@@ -398,6 +404,7 @@ def run(args: argparse.Namespace, command: str) -> int:
         "scenarios": labels,
         "results": rows,
         "goals": goals,
+        "bounds": {veh: {sc: b for sc, b in bounds.get(veh, {}).items() if sc in labels} for veh in vehicles},
         "baseline_goals": bgoals,
         "sis": _clean(sis),
         "fmvss126_series": [

@@ -42,7 +42,7 @@ from agents.common.cli import add_out, add_seeds, parser, run_main
 from agents.common.objective import Objective
 from agents.common.rundir import atomic_write_text
 from agents.eval.heldout import heldout_figures
-from agents.eval.report import PASSIVE, REFERENCE, criteria_met, evaluate_goals
+from agents.eval.report import PASSIVE, REFERENCE, criteria_met, evaluate_goals, read_bounds
 from agents.loading import load_agent
 
 __all__ = ["ENTRIES", "Entry", "build_table", "main"]
@@ -148,7 +148,7 @@ def _goals_of(
         res = evaluate(policy_for(veh), veh, [*suite, "straight"], seeds=NOISE_SEEDS, make_env=make_env)
         for scen, r in res.items():
             table[("row", veh, scen)] = r.metrics
-        goals = evaluate_goals("row", veh, role, table, suite)
+        goals = evaluate_goals("row", veh, role, table, suite, read_bounds().get(veh, {}))
         met, judged = criteria_met(goals)
         out[veh] = {"met": met, "judged": judged, "missed": [k for k, g in goals.items() if g["pass"] is False]}
     return out

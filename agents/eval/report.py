@@ -8,11 +8,14 @@ never computed from a spun-out run.
 
 from __future__ import annotations
 
+import json
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+HEADROOM_RECORD = Path(__file__).resolve().parents[1] / "results" / "headroom.json"
+"""The foresight bounds of the time-outside criterion (``fourws headroom --out agents/results``)."""
 REFERENCE = "AnalyticFourWS"
 PASSIVE = "PassiveFWS"
 V1 = "AnalyticFourWS-v1"
@@ -49,28 +52,59 @@ def tolerance_factor(role: str) -> float:
     return 1.0 if role == "trained" else 1.5
 
 
-def time_outside_limit(role: str) -> float:
-    """The goal's time-outside limit as a share of AnalyticFourWS's (where the baseline is
-    outside more than 5 %): 0.5 on the trained vehicle, 0.75 on an unseen one."""
-    return 0.5 * tolerance_factor(role)
+def read_bounds(path: Path = HEADROOM_RECORD) -> dict[str, dict[str, float]]:
+    """vehicle -> case -> foresight bound of a headroom record
+    (:func:`agents.tools.headroom.bounds_record`); {} if there is none."""
+    if not path.exists():
+        return {}
+    record = json.loads(path.read_text())
+    return {veh: {sc: float(c["bound"]) for sc, c in cases.items()} for veh, cases in record["bounds"].items()}
+
+
+def headroom_share(role: str) -> float:
+    """The share of the headroom below AnalyticFourWS an agent must take on a case where the
+    baseline is outside S_c more than 5 %: 0.5 on the vehicle it was trained on, 0.25 on an
+    unseen one."""
+    return 0.5 if role == "trained" else 0.25
+
+
+def time_outside_limit(baseline: float, bound: float, role: str) -> float:
+    """The time-outside limit on a case where the baseline is outside more than 5 %:
+    baseline - share x (baseline - bound), with ``bound`` the least time outside the
+    foresight search reaches there (``agents/results/headroom.json``; 0 without a record,
+    which gives 0.5 / 0.75 x the baseline).
+
+    :param baseline: AnalyticFourWS's time outside S_c on the case [-]
+    :param bound: the foresight bound [-]
+    :param role: "trained" or "unseen"
+    """
+    return baseline - headroom_share(role) * (baseline - min(bound, baseline))
 
 
 def evaluate_goals(
-    agent: str, vehicle: str, role: str, table: Table, suite: Sequence[str]
+    agent: str, vehicle: str, role: str, table: Table, suite: Sequence[str],
+    bounds: Mapping[str, float] | None = None,
 ) -> dict[str, dict[str, Any]]:
     """The agents' goal criteria against AnalyticFourWS on ``vehicle`` (on an unseen vehicle
-    every tolerance is 1.5x wider)."""
+    every tolerance is 1.5x wider).
+
+    :param bounds: case -> the foresight bound of its time outside S_c on this vehicle (a case
+        without one takes 0)
+    """
     f = tolerance_factor(role)
+    share = headroom_share(role)
+    bounds = bounds or {}
     out: dict[str, dict[str, Any]] = {}
     fails = []
     for s in suite:
         a, b = _m(table, agent, vehicle, s)["time_outside"], _m(table, REFERENCE, vehicle, s)["time_outside"]
-        limit = time_outside_limit(role) * b if b > 0.05 else f * b
+        limit = time_outside_limit(b, bounds.get(s, 0.0), role) if b > 0.05 else f * b
         if a > limit + 1e-12:
             fails.append(f"{s}: {100 * a:.1f} % vs limit {100 * limit:.1f} % (AnalyticFourWS {100 * b:.1f} %)")
     out["time_outside"] = {
         "pass": not fails,
-        "criterion": f"<= {time_outside_limit(role):g} x AnalyticFourWS where it exceeds 5 %, never above {f:g} x it",
+        "criterion": f"takes >= {share:g} of the headroom to the foresight bound where AnalyticFourWS exceeds "
+        f"5 %, never above {f:g} x it",
         "detail": "; ".join(fails) or "met on every maneuver",
     }
     spins = [
@@ -262,6 +296,46 @@ def summary_table(results: dict[str, Any], table: Table) -> list[str]:
     return lines
 
 
+def headroom_section(results: dict[str, Any], table: Table) -> list[str]:
+    """Per case where the baseline is outside S_c more than 5 %, vehicle and agent: baseline /
+    agent / foresight bound / the share of the headroom the agent takes (the restated
+    time-outside criterion's figures)."""
+    agents = [c["name"] for c in results["controllers"] if c["kind"] == "agent"]
+    bounds = results.get("bounds", {})
+    rows = []
+    for veh, role in results["vehicles"].items():
+        for s in results["scenarios"]:
+            b = table[(REFERENCE, veh, s)]["time_outside"]
+            if b <= 0.05:
+                continue
+            bound = bounds.get(veh, {}).get(s)
+            for a in agents:
+                t = table[(a, veh, s)]["time_outside"]
+                lo = 0.0 if bound is None else min(bound, b)
+                taken = (b - t) / (b - lo) if b > lo else float("nan")
+                limit = time_outside_limit(b, lo, role)
+                rows.append(
+                    f"| {veh} ({role}) | {s} | `{a}` | {100 * b:.1f} % | {100 * t:.1f} % | "
+                    + ("0 (no record)" if bound is None else f"{100 * lo:.1f} %")
+                    + f" | {100 * taken:.0f} % (needs {100 * headroom_share(role):.0f} %) | {100 * limit:.1f} % |"
+                )
+    if not rows:
+        return []
+    return [
+        "## Headroom: the share of the room below the baseline each agent takes",
+        "",
+        "Where AnalyticFourWS is outside S_c more than 5 % of the time, the time-outside criterion asks an "
+        "agent to take at least half (a quarter on an unseen vehicle) of the headroom down to the foresight "
+        "bound, the least time outside an open-loop search with foresight of the maneuver reaches within the "
+        "yaw criterion (`fourws headroom`, `agents/results/headroom.json`; a case without a record takes 0).",
+        "",
+        "| vehicle | case | agent | AnalyticFourWS | agent | foresight bound | headroom taken | limit |",
+        "|---|---|---|---:|---:|---:|---:|---:|",
+        *rows,
+        "",
+    ]
+
+
 def write_report(
     out: Path,
     results: dict[str, Any],
@@ -321,6 +395,7 @@ def write_report(
             )
             lines += [f"- {w}" for w in bad]
             lines.append("")
+    lines += headroom_section(results, table)
     lines += [
         "## The baseline: AnalyticFourWS against PassiveFWS and the first release",
         "",

@@ -1,40 +1,40 @@
-"""Headroom: how far below AnalyticFourWS can the time outside S_c go on a maneuver, with the
-same actuators, for a controller that knew everything in advance?
+"""``fourws headroom``: how far below AnalyticFourWS can the time outside S_c go on a maneuver,
+with the same actuators, for a controller that knew everything in advance? The foresight
+bounds the goal criterion is set from.
 
-    fourws headroom                                   # sedan and 4wdev, the goal cases
-    fourws headroom --vehicle sedan --scenario fmvss126_swd --generations 60
+    fourws headroom                                   # sedan and 4wdev, the goal cases, seeds 0..2
+    fourws headroom --seeds 3 --out agents/results    # regenerate the committed record
+    fourws headroom --vehicle sedan --scenario fmvss126_swd --seeds 1
 
-For one maneuver, vehicle and noise seed this searches an **open-loop** action sequence (the
-front overlay and the rear steer, through the env's actuator model) that minimizes the
-benchmark's time outside S_c, starting from the actions AnalyticFourWS applied on that run:
-applied action = clip(baseline's recorded action + delta(t), -1, 1), delta piecewise linear
-between knots every ``--knot-s`` seconds, found by the cross-entropy method (every candidate
-drives the same seed, so the search sees no noise). On the friction-change maneuvers the
-correction starts at the change (before it, the actions are the baseline's: no controller
-sees a friction change coming); from then on it knows the maneuver, the new friction and the
-plant, which no causal controller does. The figure it finds is what that foresight reaches,
-an *upper* bound on the least time outside with foresight (a better search could find less);
-it is not a bound on what a causal controller reaches, only a measure of the room there is.
+For one maneuver, vehicle and noise seed, :func:`search` looks for an **open-loop** action
+sequence (the front overlay and the rear steer, through the env's actuator model) that
+minimizes the benchmark's time outside S_c under its yaw-tracking criterion (yaw RMSE <= 1.1 x
+AnalyticFourWS's on the sedan, 1.65 x on another car; a penalty on the excess), starting from
+the actions AnalyticFourWS applied on that run: applied action = clip(baseline's recorded
+action + delta(t), -1, 1), delta piecewise linear between knots, found by the cross-entropy
+method (every candidate drives the same seed, so the search sees no noise). On the
+friction-change maneuvers the correction starts at the change (no controller sees it
+coming); from then on it knows the maneuver, the new friction and the plant, which no causal
+controller does. What it finds is an *upper* bound on the least time outside with foresight
+(a better search could find less); the bound of a case is the least over a portfolio of
+searches (:data:`PORTFOLIO`), per seed, averaged over the seeds.
 
-Two searches per case:
-
-* ``outside only``: minimize time outside (a spun-out run counts the rest as outside);
-* ``with tracking``: the same under the benchmark's yaw-tracking goal criterion, yaw RMSE
-  <= ``--yaw-ratio`` x AnalyticFourWS's (a penalty on the excess).
-
-The table compares both with AnalyticFourWS and with the benchmark's goal limit for the agents
-(:func:`agents.eval.report.time_outside_limit` x AnalyticFourWS: 0.5 on the sedan the agents
-were trained on, 0.75 on any other vehicle). Writes
-``--out`` (default ``runs/headroom/headroom.json`` and ``headroom.md``).
+Writes ``<out>/headroom.json`` (the record: settings, per seed the baseline's figures, every
+search's result and the bound) and ``headroom_bounds.md``; the benchmark reads
+``agents/results/headroom.json`` for the restated time-outside criterion
+(:func:`agents.eval.report.time_outside_limit`). The earlier single searches and what they
+showed are in ``agents/results/headroom.md``.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -171,22 +171,113 @@ def search(vehicle: str, scenario: str, seed: int = 0, population: int = 128, el
             "baseline_actions": base_actions[:: max(1, int(round(knot_s / dt)))].tolist()}
 
 
+@dataclass(frozen=True)
+class SearchSettings:
+    """One search of the portfolio (:func:`search`'s arguments).
+
+    :param generations: generations
+    :param population: candidates per generation (elite: an eighth)
+    :param knot_s: spacing of the correction's knots [s]
+    :param init_std: initial std of the correction [action units]
+    :param smoothing: share of the elite statistics in each update (1: plain CEM)
+    :param rng_seed: the search's own seed
+    """
+
+    generations: int
+    population: int
+    knot_s: float
+    init_std: float
+    smoothing: float
+    rng_seed: int
+
+
+# Started at the baseline (narrow), and twice wide (any action sequence within reach of the
+# first generations; the widest searches of agents/results/headroom.md found the least time
+# outside on the sedan's FMVSS 126)
+PORTFOLIO = (
+    SearchSettings(40, 128, 0.1, 0.3, 1.0, 0),
+    SearchSettings(60, 256, 0.2, 1.5, 1.0, 11),
+    SearchSettings(60, 256, 0.15, 1.5, 1.0, 13),
+)
+QUICK = (SearchSettings(4, 16, 0.2, 0.3, 1.0, 0),)
+YAW_RATIO = 1.1  # the yaw criterion on the trained vehicle (x 1.5 on an unseen one)
+
+
+def bounds_record(
+    vehicles: Sequence[str], cases: Sequence[str], seeds: Sequence[int], portfolio: Sequence[SearchSettings],
+    command: str, log: Any = print,
+) -> dict[str, Any]:
+    """The foresight bounds: for each vehicle, case and noise seed the least time outside S_c
+    any search of ``portfolio`` reaches within the yaw criterion (yaw RMSE <= 1.1 x the
+    baseline's, x 1.5 on a vehicle other than the sedan); a case's bound is its mean over the
+    seeds (as the benchmark's time outside is). The record stores the baseline's own figures
+    of every run, so that a change of the plant, the envelope or the baseline shows."""
+    from agents.eval.report import tolerance_factor
+
+    t0 = time.time()
+    bounds: dict[str, dict[str, Any]] = {}
+    for veh in vehicles:
+        ratio = YAW_RATIO * tolerance_factor("trained" if veh == TRAINED_VEHICLE else "unseen")
+        for sc in cases:
+            per_seed: list[dict[str, Any]] = []
+            for noise_seed in seeds:
+                tried = []
+                for st in portfolio:
+                    r = search(veh, sc, noise_seed, st.population, max(2, st.population // 8), st.generations,
+                               st.knot_s, ratio, rng_seed=st.rng_seed, init_std=st.init_std, smoothing=st.smoothing)
+                    tried.append(float(r["best"]["time_outside"]))
+                    log(f"{veh} {sc} seed {noise_seed} {st}: baseline {100 * r['baseline']['time_outside']:.1f} % "
+                        f"-> {100 * tried[-1]:.1f} %")
+                per_seed.append({
+                    "seed": int(noise_seed),
+                    "baseline_time_outside": float(r["baseline"]["time_outside"]),
+                    "baseline_yaw_rmse": float(r["baseline"]["yaw_rmse"]),
+                    "searches": tried,
+                    "bound": min(tried),
+                })
+            bounds.setdefault(veh, {})[sc] = {
+                "bound": float(np.mean([float(p["bound"]) for p in per_seed])),
+                "baseline_time_outside": float(np.mean([float(p["baseline_time_outside"]) for p in per_seed])),
+                "yaw_ratio": ratio,
+                "per_seed": per_seed,
+            }
+    return {
+        "command": command,
+        "generated": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
+        "seeds": [int(s) for s in seeds],
+        "portfolio": [dataclasses.asdict(st) for st in portfolio],
+        "bounds": bounds,
+        "wall_clock_s": round(time.time() - t0, 1),
+    }
+
+
+def record_markdown(record: dict[str, Any]) -> list[str]:
+    from agents.eval.report import time_outside_limit
+
+    lines = [
+        "| vehicle | case | AnalyticFourWS | foresight bound | limit (restated) | per seed: baseline -> bound |",
+        "|---|---|---:|---:|---:|---|",
+    ]
+    for veh, cases in record["bounds"].items():
+        role = "trained" if veh == TRAINED_VEHICLE else "unseen"
+        for sc, c in cases.items():
+            b, bound = c["baseline_time_outside"], c["bound"]
+            seeds = ", ".join(
+                f"{100 * p['baseline_time_outside']:.1f} -> {100 * p['bound']:.1f}" for p in c["per_seed"]
+            )
+            lines.append(f"| {veh} | {sc} | {100 * b:.1f} % | {100 * bound:.1f} % | "
+                         f"{100 * time_outside_limit(b, bound, role):.1f} % | {seeds} |")
+    return lines
+
+
 def build_parser(prog: str) -> argparse.ArgumentParser:
     p = parser(prog, __doc__)
     add_vehicle(p, ("sedan", "4wdev"))
     p.add_argument("--scenario", action="append", default=[], metavar="NAME",
                    help=f"named scenario; repeatable (default: {', '.join(DEFAULT_CASES)})")
-    add_seeds(p, "1", "sensor-noise seeds searched (one search per seed)")
-    p.add_argument("--generations", type=int, default=40)
-    p.add_argument("--population", type=int, default=128)
-    p.add_argument("--knot-s", type=float, default=0.1)
-    p.add_argument("--init-std", type=float, default=0.3,
-                   help="initial std of the correction [action units]; 1 or more searches globally")
-    p.add_argument("--smoothing", type=float, default=1.0,
-                   help="share of each generation's elite in the new mean and std (1: plain CEM)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the search's sampling")
-    p.add_argument("--yaw-ratio", type=float, default=1.1, help="the tracking search's yaw RMSE bound")
-    add_out(p, "runs/headroom")
+    add_seeds(p, "3", "sensor-noise seeds searched (each with the whole portfolio)")
+    p.add_argument("--quick", action="store_true", help="one tiny search per case (a smoke test, not a bound)")
+    add_out(p, "runs/headroom", "folder of headroom.json (agents/results holds the committed record)")
     return p
 
 
@@ -196,55 +287,15 @@ def main(argv: Sequence[str] | None = None, prog: str = "fourws headroom") -> in
 
 
 def run(args: argparse.Namespace, command: str) -> int:
-    from agents.eval.report import time_outside_limit
-    from fourws_gym.config import check_int, check_range
-
-    check_int("--generations", args.generations, 1, 100_000)
-    check_int("--population", args.population, 4, 100_000)
-    check_range("--knot-s", args.knot_s, 0.01, 10.0)
-    check_range("--yaw-ratio", args.yaw_ratio, 1.0, 100.0)
-    check_range("--init-std", args.init_std, 0.01, 10.0)
-    check_range("--smoothing", args.smoothing, 0.01, 1.0)
     vehicles = args.vehicle or ["sedan", "4wdev"]
     cases = args.scenario or list(DEFAULT_CASES)
-    t0 = time.time()
-    results = []
-    for veh in vehicles:
-        for sc in cases:
-            for noise_seed in args.seeds:
-                for ratio in (None, args.yaw_ratio):
-                    r = search(veh, sc, noise_seed, args.population, max(2, args.population // 8),
-                               args.generations, args.knot_s, ratio, rng_seed=args.seed, init_std=args.init_std,
-                               smoothing=args.smoothing)
-                    results.append(r)
-                    print(f"{veh} {sc} seed {noise_seed} {'tracking' if ratio else 'outside only'}: baseline "
-                          f"{100 * r['baseline']['time_outside']:.1f} % -> "
-                          f"{100 * r['best']['time_outside']:.1f} %", flush=True)
+    record = bounds_record(vehicles, cases, args.seeds, QUICK if args.quick else PORTFOLIO, command)
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "headroom.json").write_text(json.dumps(results, indent=1))
-    lines = [
-        "# Headroom: open-loop search below AnalyticFourWS",
-        "",
-        f"`{command}` in "
-        f"{time.time() - t0:.0f} s; noise seeds {args.seeds}, {args.generations} generations of "
-        f"{args.population}, knots every {args.knot_s} s, initial std {args.init_std:g}, smoothing "
-        f"{args.smoothing:g}, search seed {args.seed}. An upper bound on the least time outside S_c "
-        "that foresight of the maneuver reaches with the front overlay and rear steer.",
-        "",
-        "| vehicle | case | seed | AnalyticFourWS | goal limit | outside only | with yaw RMSE <= "
-        f"{args.yaw_ratio} x (yaw RMSE ratio) |",
-        "|---|---|---:|---:|---:|---:|---:|",
-    ]
-    for k in range(0, len(results), 2):
-        a, b = results[k], results[k + 1]
-        base = a["baseline"]["time_outside"]
-        limit = time_outside_limit("trained" if a["vehicle"] == TRAINED_VEHICLE else "unseen") * base
-        ratio = b["best"]["yaw_rmse"] / a["baseline"]["yaw_rmse"]
-        lines.append(
-            f"| {a['vehicle']} | {a['scenario']} | {a['seed']} | {100 * base:.1f} % | {100 * limit:.1f} % | "
-            f"{100 * a['best']['time_outside']:.1f} % | {100 * b['best']['time_outside']:.1f} % ({ratio:.2f}) |"
-        )
-    (args.out / "headroom.md").write_text("\n".join(lines) + "\n")
+    (args.out / "headroom.json").write_text(json.dumps(record, indent=1))
+    lines = record_markdown(record)
+    (args.out / "headroom_bounds.md").write_text(
+        f"`{command}` in {record['wall_clock_s']:.0f} s (noise seeds {record['seeds']}):\n\n" + "\n".join(lines) + "\n"
+    )
     print("\n".join(lines))
     return 0
 
