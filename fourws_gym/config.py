@@ -9,7 +9,9 @@ training, RLlib and sweep configs) is a frozen dataclass built by :func:`build` 
   int field an integer (or an integral float such as ``1.0e+6``), a bool field only
   ``true``/``false``, nested dataclasses take mappings (or instances), tuples take lists;
 * missing keys take the field's default (``require_all=True``, used for vehicle presets:
-  every key must be in the file), a field without a default must be given;
+  every key must be in the file, except a field marked ``metadata={"optional": True}``, one
+  added after files were written, which takes its default), a field without a default must
+  be given;
 * the dataclass's own ``__post_init__`` range checks run; every error is a
   :class:`ValueError` naming the source, the key path, the value and what is allowed;
 * :func:`read_yaml` reads ``1e5`` as the number 100000.0 (YAML 1.2, where PyYAML's YAML 1.1
@@ -215,7 +217,8 @@ def _from_mapping(cls: type[T], data: Mapping[str, Any], where: str, require_all
         n for n, f in flds.items()
         if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
     }
-    missing = sorted((set(flds) if require_all else no_default) - set(data))
+    optional = {n for n, f in flds.items() if f.metadata.get("optional", False) and n not in no_default}
+    missing = sorted(((set(flds) - optional) if require_all else no_default) - set(data))
     if missing:
         raise ValueError(f"{where}: missing key(s) {missing} for {cls.__name__}")
     hints = get_type_hints(cls)
@@ -234,7 +237,8 @@ def from_dict(cls: type[T], data: Mapping[str, Any], source: str = "<dict>", *, 
     :param cls: a dataclass type (nested dataclass fields are built recursively)
     :param data: mapping of field names to values
     :param source: name of the origin (file path, argument name) used in error messages
-    :param require_all: every field must be present (no defaults taken)
+    :param require_all: every field must be present (no defaults taken), except those marked
+        ``metadata={"optional": True}``
     :return: the validated instance
     """
     if not isinstance(data, Mapping):

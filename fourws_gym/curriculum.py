@@ -55,7 +55,9 @@ class Curriculum:
     ``steer_level_skew``; default 0.2 + 4.3 u^2) x the steering-wheel angle whose linear
     steady state reaches mu g: by default median 1.3x, up to 4.5x (FMVSS 126's largest
     amplitude at 80 km/h is about 4.2x), so most episodes push past the grip limit; capped at
-    540 deg at the wheel; random sign, start
+    540 deg at the wheel and at the steering wheel's end stop (``steering_ratio x
+    road_wheel_angle_max``; a multisine's four components, each up to half that amplitude, may
+    add up to more: the driver's steer stops at the end stop); random sign, start
     0.3-1.3 s. Speed uniform in ``speed_kmh``; with ``accel_probability`` an acceleration
     window of 1-3 s at -3..2 m/s^2; with ``coast_probability`` (and no acceleration window)
     the driver releases the throttle when the steering starts and coasts, as FMVSS 126 and
@@ -191,7 +193,9 @@ def sample_scenario(key: np.int64, ep: np.int64, cu: np.ndarray, pn: np.ndarray,
     # default skew 2 on (0.2, 4.5): median 1.3, up to 4.5 (FMVSS 126's largest is ~4.2)
     level = cu[CU_LEVEL_MIN] + (cu[CU_LEVEL_MAX] - cu[CU_LEVEL_MIN]) * uu ** cu[CU_LEVEL_SKEW]
     sign = 1.0 if u(11) < 0.5 else -1.0
-    amp = sign * min(level * sw_lim, math.radians(540.0))
+    # at most 540 deg and the steering wheel's end stop (steering_ratio x road_wheel_angle_max);
+    # |.|: above the critical speed of an oversteering car 1 + K v^2 < 0 (no steady state)
+    amp = sign * min(abs(level * sw_lim), math.radians(540.0), M.steering_wheel_stop(pn))
     t_start = 0.3 + 1.0 * u(14)
     s[M.S_T0] = t_start
     if s[M.S_AX_T1] == 0.0 and u(35) < cu[CU_P_COAST]:

@@ -33,6 +33,7 @@ import numpy as np
 from fourws_gym.config import check_range
 from fourws_gym.physics import layout as L
 from fourws_gym.physics._jit import jit
+from fourws_gym.physics.common import MAX_STEERING_WHEEL
 from fourws_gym.physics.vehicle import COAST
 
 __all__ = [
@@ -102,7 +103,6 @@ S_COAST = 38  # throttle released from this time on [s] (1e9: never)
 NSC = 39
 
 NO_JUMP = 1.0e9
-MAX_STEERING_WHEEL = math.radians(720.0)
 
 
 @dataclass(frozen=True)
@@ -685,13 +685,46 @@ def driver_steering_wheel(
     return min(max(sw, -MAX_STEERING_WHEEL), MAX_STEERING_WHEEL)
 
 
+@jit(inline="always")
+def steering_wheel_stop(pn: np.ndarray) -> float:
+    """The steering wheel's end stop [rad] of the vehicle in parameter row ``pn``:
+    steering_ratio x road_wheel_angle_max, at most :data:`MAX_STEERING_WHEEL`."""
+    return min(pn[L.P_RATIO] * pn[L.P_DFMAX], MAX_STEERING_WHEEL)
+
+
 @jit
 def driver_input(s: np.ndarray, tab: np.ndarray, x: np.ndarray, t: float, pn: np.ndarray) -> float:
     """The driver's steering-wheel angle [rad] at time ``t``: the profile, or for a
     path-following maneuver the preview driver on the plant state ``x`` (layout ``X_*``),
-    with the nominal vehicle ``pn`` (wheelbase, understeer gradient, steering ratio)."""
+    with the nominal vehicle ``pn`` (wheelbase, understeer gradient, steering ratio); held
+    at the steering wheel's end stop (:func:`steering_wheel_stop`: the front road wheels never
+    turn past ``road_wheel_angle_max``). The envs refuse a fixed maneuver that would reach past
+    the stop (:func:`fourws_gym.scenarios.check_steering_reach`), so the stop only acts on the
+    closed-loop path-following driver and on the random curriculum's multisines."""
     if int(s[S_KIND]) == K_PATH:
         ll = pn[L.P_A] + pn[L.P_B]
         kus = pn[L.P_M] / (ll * ll) * (pn[L.P_B] / pn[L.P_CF] - pn[L.P_A] / pn[L.P_CR])
-        return driver_steering_wheel(s, tab, x[L.X_X], x[L.X_Y], x[L.X_PSI], x[L.X_VX], ll, kus, pn[L.P_RATIO])
-    return steering_wheel_at(s, tab, t)
+        sw = driver_steering_wheel(s, tab, x[L.X_X], x[L.X_Y], x[L.X_PSI], x[L.X_VX], ll, kus, pn[L.P_RATIO])
+    else:
+        sw = steering_wheel_at(s, tab, t)
+    stop = steering_wheel_stop(pn)
+    return min(max(sw, -stop), stop)
+
+
+@jit
+def peak_steering_wheel(s: np.ndarray, tab: np.ndarray, duration: float, dt: float) -> tuple[float, float]:
+    """(largest |steering-wheel angle| [rad], its time [s]) of the open-loop profile of
+    scenario row ``s`` at the times an env with control step ``dt`` reads it (k dt up to one
+    step past ``duration``); (0, 0) for a path-following maneuver (closed loop)."""
+    if int(s[S_KIND]) == K_PATH:
+        return 0.0, 0.0
+    n = int(duration / dt) + 2
+    peak = 0.0
+    t_peak = 0.0
+    for k in range(n + 1):
+        t = k * dt
+        v = abs(steering_wheel_at(s, tab, t))
+        if v > peak:
+            peak = v
+            t_peak = t
+    return peak, t_peak

@@ -27,9 +27,14 @@ import numpy as np
 
 from fourws_gym.config import check_range, from_dict, read_yaml
 from fourws_gym.physics import layout as L
-from fourws_gym.physics.common import GRAVITY, understeer_gradient
+from fourws_gym.physics.common import GRAVITY, MAX_STEERING_WHEEL, understeer_gradient
 
 PRESETS = resources.files("fourws_gym") / "presets" / "vehicles"
+
+# validated range of VehicleParams.road_wheel_angle_max [rad]: with the front overlay (<= 20 deg)
+# and the rear steer (<= 20 deg) the cosines of the two axles' angles add up to > 1.1, which
+# keeps the two-track yaw-moment split (physics.common.yaw_force_difference) well defined
+ROAD_WHEEL_ANGLE_RANGE = (math.radians(5.0), math.radians(60.0))
 
 TireModel = Literal["linear", "brush", "unitire"]
 ChassisModel = Literal["single_track", "two_track"]
@@ -156,6 +161,14 @@ class VehicleParams:
         [m/s]; envs terminate below it, the public physics functions raise
     :param tire: tire model and stiffnesses
     :param actuators: steering and yaw-moment actuators
+    :param road_wheel_angle_max: the steering rack's end stop: the largest front road-wheel
+        angle the driver's steering wheel can give [rad], in [5, 60] deg; default 45 deg, the
+        upper end of production racks (35-45 deg), which a steering ratio of 16 (the presets')
+        reaches at 720 deg at the wheel, the largest steering-wheel angle a maneuver may
+        command. The steering wheel turns at most ``steering_ratio x road_wheel_angle_max``
+        (its end stop): an env refuses a maneuver that needs more, the random curriculum and
+        the path-following driver stop there. Optional in vehicle files (added after 0.2; a
+        file without it gets the default)
     """
 
     name: str
@@ -173,6 +186,7 @@ class VehicleParams:
     min_speed: float
     tire: TireParams
     actuators: ActuatorParams
+    road_wheel_angle_max: float = dataclasses.field(default=math.radians(45.0), metadata={"optional": True})
 
     def __post_init__(self) -> None:
         if self.model not in ("single_track", "two_track"):
@@ -188,6 +202,7 @@ class VehicleParams:
         check_range("brake_split_front", self.brake_split_front, 0.0, 1.0)
         check_range("roll_stiffness_front_share", self.roll_stiffness_front_share, 0.0, 1.0)
         check_range("min_speed", self.min_speed, 0.5, 20.0)
+        check_range("road_wheel_angle_max", self.road_wheel_angle_max, *ROAD_WHEEL_ANGLE_RANGE)
         if not isinstance(self.tire, TireParams):
             raise ValueError(f"tire={self.tire!r} must be a TireParams")
         if not isinstance(self.actuators, ActuatorParams):
@@ -232,6 +247,12 @@ class VehicleParams:
             * self.wheelbase
             / (self.cg_to_front_axle * self.mass)
         )
+
+    @property
+    def steering_wheel_max(self) -> float:
+        """The steering wheel's end stop [rad]: ``steering_ratio x road_wheel_angle_max``, at
+        most the 720 deg any maneuver may command."""
+        return min(self.steering_ratio * self.road_wheel_angle_max, MAX_STEERING_WHEEL)
 
     @property
     def has_yaw_moment(self) -> bool:
@@ -291,6 +312,7 @@ class VehicleParams:
         p[L.P_MMAX] = act.yaw_moment_max
         p[L.P_MRATE] = act.yaw_moment_rate_max
         p[L.P_MTAU] = act.yaw_moment_time_constant
+        p[L.P_DFMAX] = self.road_wheel_angle_max
         return p
 
 

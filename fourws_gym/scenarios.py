@@ -55,6 +55,7 @@ __all__ = [
     "EVALUATION_SCENARIOS",
     "SCENARIOS",
     "SISResult",
+    "check_steering_reach",
     "fmvss126_amplitude_deg",
     "fmvss126_maneuver",
     "fmvss126_series",
@@ -119,9 +120,11 @@ def slowly_increasing_steer(vehicle: VehicleParams, speed_kmh: float = FMVSS126_
 
     vals = []
     peak = 0.0
+    # the steering wheel turns up to its end stop (720 deg, or less when the rack stops first)
+    sw_max_deg = min(720.0, math.degrees(vehicle.steering_ratio * vehicle.road_wheel_angle_max))
     for sign in (1.0, -1.0):
         man = M.Maneuver(
-            M.ramp_steer(sign * 13.5, t0=0.5, max_deg=720.0), M.SpeedProfile.from_kmh(speed_kmh),
+            M.ramp_steer(sign * 13.5, t0=0.5, max_deg=sw_max_deg), M.SpeedProfile.from_kmh(speed_kmh),
             M.FrictionProfile(1.0), 40.0, name="sis",
         )
         tr = simulate(vehicle, man, stop_beta=None)
@@ -129,12 +132,15 @@ def slowly_increasing_steer(vehicle: VehicleParams, speed_kmh: float = FMVSS126_
         sw = sign * np.degrees(tr.delta_f_driver) * vehicle.steering_ratio
         reach = np.flatnonzero(ay >= 0.5)
         end = int(reach[0]) if reach.size else len(ay)
+        stopped = np.flatnonzero(sw >= sw_max_deg * (1.0 - 1.0e-9))  # held at the end stop from here
+        if stopped.size:
+            end = min(end, int(stopped[0]) + 1)
         ay, sw = ay[:end], sw[:end]
         sel = (ay >= 0.1) & (ay <= 0.375)
         if sel.sum() < 5:
             raise ValueError(
                 f"slowly increasing steer: vehicle {vehicle.name!r} does not reach 0.375 g at {speed_kmh} km/h "
-                f"(peak {ay.max():.2f} g): FMVSS 126's A is undefined"
+                f"(peak {ay.max():.2f} g, steering wheel up to {sw_max_deg:.0f} deg): FMVSS 126's A is undefined"
             )
         slope, icpt = np.polyfit(sw[sel], ay[sel], 1)
         vals.append((0.3 - icpt) / slope)
@@ -303,6 +309,35 @@ EVALUATION_SCENARIOS = (
     "slalom",
 )
 FRICTION_DROP_SCENARIOS = ("mu_jump", "friction_drop")
+
+
+def check_steering_reach(maneuver: M.Maneuver, vehicle: VehicleParams, dt: float = 0.01, role: str = "vehicle") -> None:
+    """Refuse a maneuver that turns the steering wheel past ``vehicle``'s end stop
+    (``steering_ratio x road_wheel_angle_max``, :attr:`VehicleParams.steering_wheel_max`): the
+    front road wheels would have to turn past the rack. The profile is read at the times an
+    env with control step ``dt`` reads it; a path-following maneuver (closed loop) passes (its
+    driver stops at the end stop).
+
+    :param maneuver: the maneuver
+    :param vehicle: the vehicle that drives it
+    :param dt: control step [s]
+    :param role: how the message names the vehicle (``"vehicle"``, ``"plant"``)
+    """
+    s, tab = maneuver.to_arrays()
+    peak, t_peak = M.peak_steering_wheel(s, tab, maneuver.duration, dt)
+    stop = vehicle.steering_wheel_max
+    if peak <= stop * (1.0 + 1.0e-12):
+        return
+    ratio = vehicle.steering_ratio
+    rack = math.degrees(vehicle.road_wheel_angle_max)
+    raise ValueError(
+        f"scenario {maneuver.name!r} turns the steering wheel to {math.degrees(peak):.1f} deg (at t={t_peak:.2f} s): "
+        f"with steering_ratio={ratio!r} of {role} {vehicle.name!r} that is a front road-wheel angle of "
+        f"{math.degrees(peak / ratio):.1f} deg, past its road_wheel_angle_max={rack:.1f} deg (allowed: "
+        f"|steering-wheel angle| <= steering_ratio x road_wheel_angle_max = {math.degrees(stop):.1f} deg); "
+        f"raise steering_ratio to at least {peak / vehicle.road_wheel_angle_max:.3g} or road_wheel_angle_max "
+        f"(at most 60 deg), or lower the steering amplitude"
+    )
 
 
 def make_scenario(name: str, vehicle: VehicleParams) -> M.Maneuver:

@@ -26,6 +26,7 @@ from fourws_gym.physics import layout as L
 from fourws_gym.physics._jit import jit
 from fourws_gym.physics.envelope import envelope_row
 from fourws_gym.physics.vehicle import outputs_row, plant_step_row
+from fourws_gym.scenarios import check_steering_reach
 
 __all__ = ["SPIN_BETA", "Trajectory", "simulate"]
 
@@ -128,6 +129,7 @@ def simulate(
         raise ValueError(f"dt={dt!r} s is out of range; allowed: 0 < dt <= 0.1")
     if not (isinstance(n_substeps, int) and 1 <= n_substeps <= 1000):
         raise ValueError(f"n_substeps={n_substeps!r} must be an integer in [1, 1000]")
+    check_steering_reach(maneuver, veh, dt)
     p = veh.to_array()
     s, tab = maneuver.to_arrays()
     n = int(round(maneuver.duration / dt))

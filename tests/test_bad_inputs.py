@@ -130,6 +130,11 @@ CASES: list[tuple[str, Callable[[], Any], str]] = [
         r"randomize_cg=0.1 m would move the CoG",
     ),
     ("unknown env argument", lambda: fw.FourWSEnv(actuator="rear"), r"unknown argument\(s\) \['actuator'\]"),
+    (
+        "with_changes(road_wheel_angle_max=2)",
+        lambda: SEDAN.with_changes(road_wheel_angle_max=2.0),
+        r"road_wheel_angle_max=2.0 is out of range; allowed: 0.0872\d* <= road_wheel_angle_max <= 1.047",
+    ),
 ]
 
 
@@ -248,3 +253,106 @@ def test_short_fuzz_finds_no_non_finite_value_or_exception() -> None:
     rep = fuzz(150_000, seed=7, time_limit_s=120.0)
     assert rep["configurations"] >= 3 and rep["vector_steps"] >= 150_000
     assert rep["failures"] == [], rep["failures"][:2]
+
+
+# ---- issue 21: refused at construction exactly what cannot run ------------------------------
+
+TWO_TRACK_RATIO_1 = SEDAN.with_changes(model="two_track", tire={"model": "unitire"}, steering_ratio=1.0)
+
+
+def test_steering_past_the_rack_is_refused_at_construction() -> None:
+    """The fuzz's crash: a two-track car with steering ratio 1.0 driven through 540 deg at the
+    wheel turned the road wheels to 540 deg, and the yaw-moment split divided by
+    cos(delta_f) + cos(delta_r) = 0 (ZeroDivisionError from step). Now the maneuver is refused
+    when the env is built, naming the steering ratio, the peak and the bound."""
+    series = {"t_s": [0.0, 0.5, 1.5, 4.0], "steering_wheel_deg": [0.0, 0.0, -540.0, -540.0]}
+    with pytest.raises(
+        ValueError,
+        match=r"scenario 'time_series' turns the steering wheel to 540.0 deg \(at t=1.50 s\): with steering_ratio=1.0 "
+        r"of vehicle 'sedan' that is a front road-wheel angle of 540.0 deg, past its road_wheel_angle_max=45.0 deg "
+        r"\(allowed: \|steering-wheel angle\| <= steering_ratio x road_wheel_angle_max = 45.0 deg\)",
+    ):
+        fw.FourWSVectorEnv(4, vehicle=TWO_TRACK_RATIO_1, actuators="rear", scenario=series)
+    # the same steer is fine where the rack allows it (ratio 16: 33.75 deg at the road wheels)
+    env = fw.FourWSVectorEnv(4, vehicle=SEDAN.with_changes(model="two_track"), actuators="rear", scenario=series)
+    env.reset(seed=0)
+    for _ in range(300):
+        obs, *_ = env.step(np.zeros((4, 1)))
+        assert np.isfinite(obs).all()
+
+
+@pytest.mark.parametrize(("name", "ratio"), [("fmvss126_swd", 1.5), ("seed000_dry", 1.5), ("seed000_wet", 1.0)])
+def test_named_scenarios_past_the_rack_are_refused(name: str, ratio: float) -> None:
+    car = SEDAN.with_changes(steering_ratio=ratio)
+    with pytest.raises(ValueError, match=rf"scenario '{name}.*steering_ratio={ratio} .*past its road_wheel_angle_max"):
+        fw.FourWSEnv(vehicle=car, scenario=name)
+
+
+def test_a_maneuver_that_reaches_the_end_stop_exactly_is_accepted() -> None:
+    """low_mu_sine steers 45 deg at the wheel: exactly the end stop of ratio 1.0 x 45 deg."""
+    env = fw.FourWSEnv(vehicle=SEDAN.with_changes(steering_ratio=1.0), scenario="low_mu_sine")
+    env.reset(seed=0)
+    peak = 0.0
+    for _ in range(300):
+        _, _, te, tr, info = env.step(np.zeros(2))
+        peak = max(peak, abs(info["delta_f_driver"]))
+        if te or tr:
+            break
+    assert peak == pytest.approx(math.radians(45.0), rel=1e-6)
+
+
+def test_a_separate_plant_is_checked_against_the_rack_too() -> None:
+    plant = SEDAN.with_changes(name="short_rack", road_wheel_angle_max=math.radians(5.0))
+    with pytest.raises(ValueError, match=r"of plant 'short_rack' .*past its road_wheel_angle_max=5.0 deg"):
+        fw.FourWSEnv(scenario="seed000_dry", plant=plant)
+
+
+def test_slowly_increasing_steer_stops_at_the_end_stop() -> None:
+    """FMVSS 126's slowly increasing steer turned the wheel to 720 deg whatever the ratio: on a
+    car with steering ratio 1.25 the road wheels passed 90 deg and the simulation went NaN
+    (FloatingPointError while building fmvss126_swd_5a, found by the fuzz on cc5dd6b). The
+    ramp now stops at the end stop; this car, whose tires give nothing at that angle, is
+    refused with a ValueError saying so."""
+    import json
+
+    from fourws_gym.config import from_dict
+
+    car = from_dict(fw.VehicleParams, json.loads(_CFG2_CAR))
+    with pytest.raises(ValueError, match=r"does not reach 0.375 g .*steering wheel up to 56 deg"):
+        fw.FourWSVectorEnv(2, vehicle=car, scenario=["fmvss126_swd_5a", "straight"])
+
+
+_CFG2_CAR = (
+    '{"name": "fuzz", "model": "two_track", "mass": 139.85192055246893, "yaw_inertia": 914.9713048629964, '
+    '"cg_to_front_axle": 2.6410019006048535, "cg_to_rear_axle": 0.49023141921904634, "cg_height": 1.9638853862534125, '
+    '"track": 1.842768121230591, "steering_ratio": 1.2499464239080966, "drive_split_front": 0.7726492012253886, '
+    '"brake_split_front": 0.9782657138401457, "roll_stiffness_front_share": 0.5898700283209505, '
+    '"min_speed": 6.733791907511967, "tire": {"model": "linear", "cornering_stiffness_front": 480334.206650023, '
+    '"cornering_stiffness_rear": 160222.2999301322, "longitudinal_stiffness_front": 6817961.226955167, '
+    '"longitudinal_stiffness_rear": 5044966.756874674, "curvature_factor": 0.9929940132070163}, "actuators": '
+    '{"rear_steer_max": 0.30044146946326267, "rear_steer_rate_max": 2.4789959358178537, '
+    '"rear_steer_time_constant": 0.2833518672451622, "front_overlay_max": 0.23389570925095485, '
+    '"front_overlay_rate_max": 7.14903918118098, "front_overlay_time_constant": 0.3349388046357621, '
+    '"yaw_moment_max": 7911.14546209752, "yaw_moment_rate_max": 910255.8559602886, '
+    '"yaw_moment_time_constant": 1.1232401343328957}}'
+)
+
+
+def test_randomize_cg_is_checked_only_when_the_plant_is_randomized() -> None:
+    """cc5dd6b refused "randomize_cg would move the centre of gravity past an axle" with
+    randomize_vehicle=False too, where no shift is applied; likewise the integrability check
+    counted the curriculum's mass/inertia/stiffness perturbations that were not applied."""
+    rear_heavy = SEDAN.with_changes(cg_to_rear_axle=0.08)
+    with pytest.raises(ValueError, match=r"randomize_cg=0.1 m would move the CoG"):
+        fw.FourWSEnv(vehicle=rear_heavy)  # scenario='random' randomizes by default
+    env = fw.FourWSEnv(vehicle=rear_heavy, randomize_vehicle=False)
+    env.reset(seed=0)
+    for _ in range(50):
+        obs, *_ = env.step(np.zeros(2))
+        assert np.isfinite(obs).all()
+    # integrable as it is, not with the curriculum's -50 % inertia and +50 % stiffness
+    cu = {"randomize_inertia": 0.5, "randomize_stiffness": 0.5, "randomize_mass": 0.5}
+    edge = SEDAN.with_changes(mass=60.0, yaw_inertia=12.0, min_speed=2.0)
+    with pytest.raises(ValueError, match=r"cannot be integrated stably"):
+        fw.FourWSEnv(vehicle=edge, curriculum=cu, dt=0.05)
+    fw.FourWSEnv(vehicle=edge, curriculum=cu, dt=0.05, randomize_vehicle=False).reset(seed=0)

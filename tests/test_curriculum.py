@@ -55,3 +55,55 @@ def test_steer_level_range_and_skew() -> None:
 def test_bad_steer_level_is_a_clear_error(kwargs: dict, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         Curriculum(**kwargs)
+
+
+# ---- issue 21: the driver's steer never passes the steering wheel's end stop -----------------
+
+SEDAN = load_vehicle("sedan")
+# an oversteering car (K = -0.44 s^2/m^2) whose critical speed sqrt(-1/K) = 1.5 m/s lies below
+# every curriculum speed: there 1 + K v^2 < 0, the linear steer for mu g has the wrong sign, and
+# min(level x sw_lim, 540 deg) did not bound its magnitude (thousands of degrees at the wheel)
+OVERSTEER = SEDAN.with_changes(
+    mass=9877.0, yaw_inertia=5.0, cg_to_front_axle=4.63, cg_to_rear_axle=2.11, min_speed=3.0, steering_ratio=2.0,
+    tire={"model": "linear", "cornering_stiffness_front": 1.69e3, "cornering_stiffness_rear": 1.42e3},
+)
+
+
+@pytest.mark.parametrize("case", ["ratio_1", "ratio_4_rack_30", "oversteer", "sedan"])
+def test_curriculum_amplitude_stays_within_540_deg_and_the_end_stop(case: str) -> None:
+    veh = {"ratio_1": SEDAN.with_changes(steering_ratio=1.0), "oversteer": OVERSTEER, "sedan": SEDAN}.get(case)
+    if veh is None:
+        veh = SEDAN.with_changes(steering_ratio=4.0, road_wheel_angle_max=math.radians(30.0))
+    rack = getattr(veh, "road_wheel_angle_max", math.radians(45.0))
+    cu = Curriculum(steer_level=(0.0, 10.0), speed_kmh=(20.0, 200.0), mu=(0.1, 1.5))
+    row, pn = cu.to_array(True), veh.to_array()
+    stop = min(math.radians(540.0), veh.steering_ratio * rack)
+    s = np.zeros(M.NSC)
+    amps = []
+    for ep in range(3000):
+        sample_scenario(np.int64(3), np.int64(ep), row, pn, s)
+        amps.append(abs(s[M.S_AMP]))
+    amps_ = np.asarray(amps)
+    assert amps_.max() <= stop * (1.0 + 1e-12)
+    assert amps_.max() >= 0.99 * stop  # the cap is reached (steer_level up to 10)
+
+
+@pytest.mark.parametrize("case", ["ratio_1", "oversteer"])
+def test_random_curriculum_road_wheel_angles_stay_at_the_rack(case: str) -> None:
+    """Issue 21's crash: a two-track car with steering ratio 1.0 turned the curriculum's 540 deg
+    into a 540 deg road-wheel angle, cos(delta_f) + cos(delta_r) = 0 and the yaw-moment split
+    divided by zero. Every step's driver road-wheel angle stays within road_wheel_angle_max
+    (multisines included: the steering wheel stops at its end stop) and nothing raises."""
+    import fourws_gym as fw
+
+    veh = SEDAN.with_changes(model="two_track", steering_ratio=1.0) if case == "ratio_1" else OVERSTEER
+    env = fw.FourWSVectorEnv(16, vehicle=veh, actuators="rear", curriculum={"steer_level": (2.0, 10.0)}, dt=0.02)
+    env.reset(seed=0)
+    rack = math.radians(45.0)  # the default road_wheel_angle_max
+    peak = 0.0
+    for _ in range(600):
+        _, _, _, _, info = env.step(np.zeros((16, 1)))
+        assert np.all(np.abs(info["delta_f_driver"]) <= rack * (1.0 + 1e-12))
+        assert np.all(np.abs(info["steering_wheel"]) <= veh.steering_ratio * rack * (1.0 + 1e-12))
+        peak = max(peak, float(np.abs(info["delta_f_driver"]).max()))
+    assert peak >= 0.99 * rack  # the episodes do steer to the stop

@@ -110,6 +110,7 @@ def test_to_array_layout(name: str) -> None:
         L.P_MMAX: v.actuators.yaw_moment_max,
         L.P_MRATE: v.actuators.yaw_moment_rate_max,
         L.P_MTAU: v.actuators.yaw_moment_time_constant,
+        L.P_DFMAX: v.road_wheel_angle_max,
         L.P_MODEL: L.MODEL_TWO_TRACK if v.model == "two_track" else L.MODEL_SINGLE_TRACK,
         L.P_TIRE: {"linear": L.TIRE_LINEAR, "brush": L.TIRE_BRUSH, "unitire": L.TIRE_UNITIRE}[
             v.tire.model
@@ -148,6 +149,8 @@ def test_frozen_and_validated_copies(sedan: VehicleParams) -> None:
         ("brake_split_front", -0.2),
         ("roll_stiffness_front_share", 2.0),
         ("min_speed", 0.0),
+        ("road_wheel_angle_max", 0.0),
+        ("road_wheel_angle_max", math.radians(61.0)),
         ("mass", math.nan),
         ("track", math.inf),
     ],
@@ -211,6 +214,20 @@ def test_sensor_and_ekf_params_validation() -> None:
         EKFParams(measurement_noise_std=(0.1,))  # type: ignore[arg-type]
     with pytest.raises(ValueError, match=r"initial_std\[2\]=nan"):
         EKFParams(initial_std=(0.1, 0.1, math.nan))
+
+
+def test_road_wheel_angle_max_default_and_vehicle_files_without_it(tmp_path: Path, sedan: VehicleParams) -> None:
+    """The rack's end stop: 45 deg in both presets (a ratio of 16 reaches it at 720 deg, the
+    largest steering-wheel angle a maneuver may command); a vehicle file written before the
+    field existed loads with that default (the one key a file may leave out)."""
+    assert sedan.road_wheel_angle_max == pytest.approx(math.radians(45.0), rel=1e-9)
+    assert load_vehicle("4wdev").road_wheel_angle_max == pytest.approx(math.radians(45.0), rel=1e-9)
+    assert sedan.steering_wheel_max == math.radians(720.0)
+    assert sedan.with_changes(steering_ratio=2.0).steering_wheel_max == pytest.approx(math.radians(90.0))
+    lines = [ln for ln in preset_text().splitlines() if not ln.startswith("road_wheel_angle_max:")]
+    old = load_vehicle(write(tmp_path, "\n".join(lines) + "\n", "old_car.yaml"))
+    assert old.road_wheel_angle_max == math.radians(45.0)
+    assert dataclasses.replace(old, road_wheel_angle_max=sedan.road_wheel_angle_max) == sedan
 
 
 # --------------------------------------------------------------------------------------

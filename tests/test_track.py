@@ -20,7 +20,7 @@ import pytest
 from highway_env.road.road import Road
 from highway_env.vehicle.kinematics import Vehicle
 
-import fourws_gym  # noqa: F401  (registers the envs)
+import fourws_gym  # registers the envs
 from fourws_gym import instrumented as V
 from fourws_gym.config import read_yaml
 from fourws_gym.controllers.track import TrackFollower, critical_speeds, rear_steer_law
@@ -260,6 +260,14 @@ def test_unknown_config_key_raises_listing_valid_keys() -> None:
 def test_bad_config_values_raise(config: dict, fragment: str) -> None:
     with pytest.raises(ValueError, match=re.escape(fragment)):
         make(config)
+
+
+def test_front_steer_limit_past_the_rack_is_refused() -> None:
+    short = fourws_gym.load_vehicle("sedan").with_changes(road_wheel_angle_max=0.3)
+    msg = "action.front_steer_max=0.5 rad is past the road_wheel_angle_max=0.3"
+    with pytest.raises(ValueError, match=re.escape(msg)):
+        make({"vehicle": short})
+    make({"vehicle": short, "action": {"front_steer_max": 0.3}}).reset(seed=0)
 
 
 def test_config_conventions_of_highway_env() -> None:

@@ -583,3 +583,40 @@ def test_traction_control_caps_the_drive_force_of_the_driven_axle() -> None:
     assert fxr == pytest.approx(V.TRACTION_SHARE * 0.6 * fzr, rel=1e-9)
     assert math.sqrt(1.0 - (fxr / (0.6 * fzr)) ** 2) > 0.86
     assert out[0, L.O_FXF] == 0.0  # rear drive
+
+
+# --------------------------------------------------------------------------------------
+# issue 21: the two-track yaw-moment split and the steering rack
+
+
+def test_yaw_split_never_divides_by_a_vanishing_sum() -> None:
+    """D = 2 M_z / (d (cos delta_f + cos delta_r)) divided by zero at cos delta_f + cos delta_r
+    = 0 (a 540 deg road-wheel angle: ZeroDivisionError from the vector env's step). The sum is
+    floored, and the floor never acts inside the validated angles (front road wheels <= 60 deg
+    plus a 20 deg overlay, rear <= 20 deg), where D is seed 001 eq. 8 exactly."""
+    from fourws_gym.physics import common as C
+
+    mz, d = 1000.0, 1.5
+    sums = [(0.0, 0.0), (-1.0, 1.0), (math.cos(math.radians(540.0)), 1.0), (-1.0, -1.0), (1e-300, 0.0)]
+    diffs = [C.yaw_force_difference(mz, d, cdf, cdr) for cdf, cdr in sums]
+    floor = C.YAW_SPLIT_COS_FLOOR
+    for diff in diffs:
+        assert math.isfinite(diff) and diff == pytest.approx(2.0 * mz / (d * floor), rel=1e-12)
+    worst = math.cos(math.radians(60.0 + 20.0)) + math.cos(math.radians(20.0))
+    assert worst > floor
+    for cdf, cdr in [(1.0, 1.0), (math.cos(math.radians(80.0)), math.cos(math.radians(20.0))), (0.9, 0.95)]:
+        assert C.yaw_force_difference(mz, d, cdf, cdr) == 2.0 * mz / (d * (cdf + cdr))
+
+
+def test_road_wheel_angle_past_the_rack_is_refused(fourwdev: VehicleParams) -> None:
+    """The public physics functions took any front road-wheel angle (3 pi rad: a division by
+    zero in the two-track split); now one past ``road_wheel_angle_max`` is a ValueError naming
+    both, and the rack's own angle is fine."""
+    x = np.array([20.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    for df in (3.0 * math.pi, -math.radians(46.0)):
+        with pytest.raises(ValueError, match=r"delta_f=.* past its road_wheel_angle_max=0.785"):
+            V.derivatives(x, {"delta_f": df}, fourwdev, np.array([0.0, 0.0, 500.0]))
+        with pytest.raises(ValueError, match=r"delta_f=.* past its road_wheel_angle_max"):
+            V.step(x, np.zeros(3), {"delta_f": df}, fourwdev)
+    dx, out = V.derivatives(x, {"delta_f": fourwdev.road_wheel_angle_max}, fourwdev, np.array([0.0, 0.0, 500.0]))
+    assert np.isfinite(dx).all() and np.isfinite(out).all()

@@ -43,6 +43,8 @@ __all__ = [
     "KAPPA_MIN_RATIO",
     "LOAD_FLOOR",
     "MAX_INTERNAL_STEPS",
+    "MAX_STEERING_WHEEL",
+    "YAW_SPLIT_COS_FLOOR",
     "alpha_sat_array",
     "alpha_sat_axle",
     "alpha_sat_capacity",
@@ -71,6 +73,14 @@ H_RHO_MAX = 1.0
 MAX_INTERNAL_STEPS = 2000
 # |F_x| / (mu F_z) is kept below this, so that kappa = sqrt(1 - q^2) stays > 0.0999
 KAPPA_MIN_RATIO = 0.995
+# the largest steering-wheel angle any maneuver may command [rad]; a vehicle's own end stop,
+# steering_ratio x road_wheel_angle_max, may be lower (VehicleParams.steering_wheel_max)
+MAX_STEERING_WHEEL = math.radians(720.0)
+# floor of cos(delta_f) + cos(delta_r) in the two-track yaw-moment split: the validated angles
+# (front road wheels <= 60 deg + a 20 deg overlay, rear <= 20 deg) keep the sum above 1.11, so
+# the floor never acts there; it keeps the split finite for any angle the public physics
+# functions are given (at a sum of 0 the drive forces have no lever left)
+YAW_SPLIT_COS_FLOOR = 1.0
 
 
 @jit(inline="always")
@@ -146,8 +156,9 @@ def wheel_loads(p: np.ndarray, fzf: float, fzr: float, ay: float) -> tuple[float
 @jit(inline="always")
 def yaw_force_difference(mz: float, track: float, cdf: float, cdr: float) -> float:
     """Right-minus-left drive-force difference D [N] on each axle that makes the yaw moment
-    ``mz`` [N m] (seed 001 eq. 8): D = 2 M_z / (d (cos delta_f + cos delta_r))."""
-    return 2.0 * mz / (track * (cdf + cdr))
+    ``mz`` [N m] (seed 001 eq. 8): D = 2 M_z / (d (cos delta_f + cos delta_r)), the cosine sum
+    at least :data:`YAW_SPLIT_COS_FLOOR` (it never divides by a vanishing sum)."""
+    return 2.0 * mz / (track * max(cdf + cdr, YAW_SPLIT_COS_FLOOR))
 
 
 @jit(inline="always")

@@ -35,7 +35,8 @@ P_MMAX = 23  # active yaw moment limit [N m]
 P_MRATE = 24  # active yaw moment rate limit [N m/s]
 P_MTAU = 25  # active yaw moment time constant [s]
 P_BSPLIT = 26  # share of the braking force on the front axle [-]
-NP = 27
+P_DFMAX = 27  # the steering rack's end stop: largest front road-wheel angle from the driver [rad]
+NP = 28
 
 MODEL_SINGLE_TRACK = 0
 MODEL_TWO_TRACK = 1
@@ -69,7 +70,8 @@ O_FZF = 6  # front axle load [N]
 O_FZR = 7  # rear axle load [N]
 O_FXF = 8  # front axle longitudinal force [N]
 O_FXR = 9  # rear axle longitudinal force [N]
-O_MZ = 10  # yaw moment acting on the body from the actuator (M_z or M_D) [N m]
+O_MZ = 10  # yaw moment on the body from the actuator: single track M_z, two track the tires' M_D
+# (seed 001 eq. 8), which also holds unequal left/right drive forces (can exceed the actuator) [N m]
 O_BETA = 11  # sideslip angle v_y / v_x [rad]
 O_CAPF = 12  # front axle lateral capacity, sum of mu F_z kappa over its wheels [N]
 O_CAPR = 13  # rear axle lateral capacity [N]

@@ -421,6 +421,13 @@ def _inputs(
     if unknown:
         raise ValueError(f"inputs: unknown key(s) {sorted(unknown)}; valid: {sorted(known)}")
     dfd = _as_batch("delta_f", inputs.get("delta_f", 0.0), None, n)
+    past = np.abs(dfd) > p[:, L.P_DFMAX]
+    if np.any(past):
+        i = int(np.argmax(past))
+        raise ValueError(
+            f"delta_f={float(dfd[i])!r} rad of vehicle {i} is past its road_wheel_angle_max="
+            f"{float(p[i, L.P_DFMAX])!r} rad (the steering rack's end stop); allowed: |delta_f| <= road_wheel_angle_max"
+        )
     vt = _as_batch("v_target", inputs.get("v_target", x[:, L.X_VX]), None, n)
     ap = _as_batch("a_profile", inputs.get("a_profile", 0.0), None, n)
     mu = _as_batch("mu", inputs.get("mu", 1.0), None, n)
@@ -445,7 +452,8 @@ def derivatives(
     """State derivative and diagnostics of N vehicles.
 
     :param state: (N, 6) or (6,) rows (v_x [m/s], v_y [m/s], r [rad/s], X [m], Y [m], psi [rad])
-    :param inputs: ``delta_f`` driver front road-wheel angle [rad], ``v_target`` [m/s]
+    :param inputs: ``delta_f`` driver front road-wheel angle [rad] (at most the vehicle's
+        ``road_wheel_angle_max``), ``v_target`` [m/s]
         (default: current v_x), ``a_profile`` [m/s^2] (default 0), ``mu`` [-] (default 1);
         each a scalar or (N,)
     :param params: a ``VehicleParams`` or packed (N, NP) / (NP,) rows

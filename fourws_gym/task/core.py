@@ -21,7 +21,7 @@ from fourws_gym.curriculum import NCU, Curriculum
 from fourws_gym.params import EKFParams, SensorParams, VehicleParams, load_vehicle
 from fourws_gym.physics import layout as L
 from fourws_gym.physics.common import H_RHO_MAX, MAX_INTERNAL_STEPS, fastest_mode_rate
-from fourws_gym.scenarios import SCENARIOS, make_scenario, maneuver_from_series
+from fourws_gym.scenarios import SCENARIOS, check_steering_reach, make_scenario, maneuver_from_series
 from fourws_gym.spec import ACTUATOR_MODES, MU_OBSERVATION_MODES
 from fourws_gym.task import kernel as K
 from fourws_gym.task.reward import RewardFunction, RewardWeights, StabilityReward, as_reward
@@ -55,8 +55,9 @@ class FrictionEstimator:
 
 def check_integrable(vehicle: VehicleParams, dt: float, curriculum: Curriculum | None) -> None:
     """Refuse a vehicle whose fastest body mode would need more than MAX_INTERNAL_STEPS
-    integration steps per control step ``dt`` at its minimum speed (with the curriculum's
-    worst plant perturbation): a clear error instead of a blow-up."""
+    integration steps per control step ``dt`` at its minimum speed (with the worst plant
+    perturbation of ``curriculum``, given only when the plant is randomized, which also
+    bounds its CoG shift): a clear error instead of a blow-up."""
     m, iz, c = 1.0, 1.0, 1.0
     if curriculum is not None:
         m = 1.0 - curriculum.randomize_mass
@@ -168,13 +169,16 @@ class TaskCore:
                     )
         self.vehicles = vehicles
         self.vehicle = vehicles[0]
-        random = isinstance(scenario, str) and scenario == "random"
-        for v in {id(v): v for v in vehicles}.values():
-            check_integrable(v, self.dt, self.curriculum if random else None)
-
-        # scenarios
         self.random = isinstance(scenario, str) and scenario == "random"
         self.randomize_vehicle = self.random if randomize_vehicle is None else randomize_vehicle
+        if self.randomize_vehicle and not self.random:
+            raise ValueError("randomize_vehicle=True needs scenario='random'")
+        # the curriculum's plant perturbations only where they are applied
+        perturbed = self.curriculum if self.randomize_vehicle else None
+        for v in {id(v): v for v in vehicles}.values():
+            check_integrable(v, self.dt, perturbed)
+
+        # scenarios
         if self.random:
             maneuvers: list[M.Maneuver | None] = [None] * n
         elif isinstance(scenario, list | tuple):
@@ -183,8 +187,13 @@ class TaskCore:
             maneuvers = [self._maneuver(s, v) for s, v in zip(scenario, vehicles)]
         else:
             maneuvers = [self._maneuver(scenario, v) for v in vehicles]
-        if self.randomize_vehicle and not self.random:
-            raise ValueError("randomize_vehicle=True needs scenario='random'")
+        self.plant = None if plant is None else load_vehicle(plant)
+        checked: set[tuple[int, int]] = set()
+        for m, v in zip(maneuvers, vehicles):
+            for veh, role in ((v, "vehicle"), (self.plant, "plant")):
+                if m is not None and veh is not None and (id(m), id(veh)) not in checked:
+                    checked.add((id(m), id(veh)))
+                    check_steering_reach(m, veh, self.dt, role)
         self.maneuvers = maneuvers
         tlen = max([2] + [m.table_length for m in maneuvers if m is not None])
         self.template = np.zeros((n, M.NSC))
@@ -193,9 +202,8 @@ class TaskCore:
             if m is not None:
                 self.template[i], self.tab[i] = m.to_arrays(tlen)
         self.pn = np.ascontiguousarray(np.stack([v.to_array() for v in vehicles]))
-        self.plant = None if plant is None else load_vehicle(plant)
         if self.plant is not None:
-            check_integrable(self.plant, self.dt, self.curriculum if self.random else None)
+            check_integrable(self.plant, self.dt, perturbed)
             self.pb = np.ascontiguousarray(np.stack([self.plant.to_array()] * n))
         else:
             self.pb = self.pn.copy()
@@ -347,6 +355,10 @@ class TaskCore:
         for name in self.STATE_ARRAYS:
             have = getattr(self, name)
             new = np.asarray(state[name])
+            if name in ("p", "pb") and new.ndim == 2 and new.shape[1] == L.P_DFMAX == have.shape[1] - 1:
+                # a state saved before the parameter row had road_wheel_angle_max (its last
+                # column): this env's own value, as the vehicles it was built with give it
+                new = np.concatenate([new, have[:, L.P_DFMAX :]], axis=1)
             if name not in ("info", "rew", "tab") and new.shape != have.shape:
                 raise ValueError(f"env state: {name} has shape {new.shape}, this env has {have.shape}")
             setattr(self, name, new.astype(have.dtype, copy=True))

@@ -68,6 +68,14 @@ def _clip(v: float, lo: float, hi: float) -> float:
 
 
 @jit(inline="always")
+def plant_road_wheel(sw: float, p: np.ndarray) -> float:
+    """The plant's front road-wheel angle [rad] from the driver's steering-wheel angle ``sw``:
+    sw / steering_ratio, held at the plant's ``road_wheel_angle_max`` (the driver's input stops
+    at the nominal vehicle's end stop; a separate plant may have another ratio or rack)."""
+    return _clip(sw / p[L.P_RATIO], -p[L.P_DFMAX], p[L.P_DFMAX])
+
+
+@jit(inline="always")
 def info_row(
     x: np.ndarray, act: np.ndarray, xh: np.ndarray, ecu: np.ndarray, out: np.ndarray,
     env: np.ndarray, aux: np.ndarray, p: np.ndarray, pn: np.ndarray, cfg: np.ndarray, mu: float,
@@ -132,7 +140,7 @@ def transition_row(
     step count. Returns the road friction at the new time."""
     dt = vc[V.VC_DT]
     t = aux[X_T]
-    dfd = aux[X_SW] / p[L.P_RATIO]
+    dfd = plant_road_wheel(aux[X_SW], p)
     vt, ap = M.speed_at(s, tab, t)
     mu = M.friction_at(s, tab, t)
     t1 = k * dt
@@ -191,7 +199,7 @@ def env_reset(
         vt, ap = M.speed_at(s, tab[i], 0.0)
         aux[i, X_SW] = M.driver_input(s, tab[i], x[i], 0.0, pn[i])
         V.instrumented_reset_row(
-            x[i], act[i], xh[i], P[i], ecu[i], out[i], env[i], aux[i, X_SW] / p[i, L.P_RATIO],
+            x[i], act[i], xh[i], P[i], ecu[i], out[i], env[i], plant_road_wheel(aux[i, X_SW], p[i]),
             vt, ap, mu, p[i], pn[i], vc, key[i], episode[i],
         )
         info_row(x[i], act[i], xh[i], ecu[i], out[i], env[i], aux[i], p[i], pn[i], cfg, mu, info[i])

@@ -190,6 +190,12 @@ class TrackConfig:
             if self.target_speed < veh.min_speed + 2.0:
                 raise ValueError(f"target_speed={self.target_speed!r} must be >= the vehicle's "
                                  f"min_speed + 2 = {veh.min_speed + 2.0} m/s")
+        if self.action.front_steer_max > veh.road_wheel_angle_max * (1.0 + 1.0e-12):
+            raise ValueError(
+                f"action.front_steer_max={self.action.front_steer_max!r} rad is past the road_wheel_angle_max="
+                f"{veh.road_wheel_angle_max!r} rad of vehicle {veh.name!r} (the steering rack's end stop); allowed: "
+                f"action.front_steer_max <= road_wheel_angle_max"
+            )
         check_range("mu", self.mu, 0.1, 1.5)
         check_range("route_offset", self.route_offset, -2.0, 2.0)
         check_int("laps", self.laps, 1, 100)

@@ -111,7 +111,15 @@ class FourWSVehicle(Vehicle):
     def configure(self, physics_dt: float, front_steer_max: float, front_steer_rate_max: float,
                   front_steer_time_constant: float) -> None:
         """Set the physics step and the front steering actuator (the sensors, EKF and
-        friction estimator of the constructor)."""
+        friction estimator of the constructor). The actuator's limit may not pass the
+        steering rack's end stop (``road_wheel_angle_max`` of the vehicle and the plant)."""
+        for role, veh in (("vehicle", self.params), ("plant", self.plant)):
+            if front_steer_max > veh.road_wheel_angle_max * (1.0 + 1.0e-12):
+                raise ValueError(
+                    f"front_steer_max={front_steer_max!r} rad is past the road_wheel_angle_max="
+                    f"{veh.road_wheel_angle_max!r} rad of {role} {veh.name!r} (the steering rack's end stop); allowed: "
+                    f"front_steer_max <= road_wheel_angle_max"
+                )
         fe = self.friction_estimator
         self.vc[:] = V.vehicle_config(physics_dt, 1, self.sensors, self.ekf, fe.mode,
                                       fe.nominal, fe.bias, fe.lag_s)

@@ -22,6 +22,7 @@ drive_split_front: 0.5       # four equal in-wheel motors
 brake_split_front: 0.6       # assumed
 roll_stiffness_front_share: 0.5    # assumed
 min_speed: 3.0               # m/s
+road_wheel_angle_max: 0.7853981633974483   # rad (45 deg), assumed: the steering rack's end stop
 tire:
   model: unitire
   cornering_stiffness_front: 1.4e+5

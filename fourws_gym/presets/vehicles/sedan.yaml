@@ -21,6 +21,7 @@ drive_split_front: 0.0       # rear-wheel drive
 brake_split_front: 0.65      # assumed (typical brake balance)
 roll_stiffness_front_share: 0.55   # assumed (two-track only)
 min_speed: 3.0               # m/s
+road_wheel_angle_max: 0.7853981633974483   # rad (45 deg), assumed: the steering rack's end stop
 tire:
   model: brush
   cornering_stiffness_front: 1.4e+5   # N/rad, axle (2 x 70000)
