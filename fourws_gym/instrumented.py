@@ -302,7 +302,7 @@ _I = {name: j for j, name in enumerate(INFO_NAMES)}
     I_BETA, I_R, I_VX, I_BETA_HAT, I_R_HAT, I_VX_HAT, I_DF, I_DR, I_MU_OBS, I_INSIDE, I_MARGIN,
     I_MARGIN_FWS, I_FYF, I_FYR, I_FZF, I_FZR, I_AY, I_AX, I_OV, I_MZ, I_ALPHA_F, I_ALPHA_R, I_AFS,
     I_ARS, I_RMAX, I_X, I_Y, I_PSI, I_AY_M, I_R_M, I_AX_M, I_UF_HAT, I_UR_HAT, I_UY_HAT,
-    I_MARGIN_HAT, I_BETA_OBS, I_R_OBS, I_VX_OBS, I_AY_INNOV_RAW, I_AY_INNOV,
+    I_MARGIN_HAT, I_BETA_OBS, I_R_OBS, I_VX_OBS, I_AY_INNOV_RAW, I_AY_INNOV, I_MZ_ACT,
 ) = (
     _I[n] for n in (
         "beta", "yaw_rate", "vx", "beta_hat", "yaw_rate_hat", "vx_hat", "delta_f", "delta_r",
@@ -311,7 +311,7 @@ _I = {name: j for j, name in enumerate(INFO_NAMES)}
         "alpha_f_sat", "alpha_r_sat", "yaw_rate_max", "x", "y", "psi", "ay_measured",
         "yaw_rate_measured", "ax_measured", "front_utilization_hat", "rear_utilization_hat",
         "yaw_utilization_hat", "envelope_margin_hat", "beta_observed", "yaw_rate_observed",
-        "vx_observed", "ay_innovation_raw", "ay_innovation",
+        "vx_observed", "ay_innovation_raw", "ay_innovation", "yaw_moment_actuator",
     )
 )
 
@@ -359,7 +359,8 @@ def vehicle_info_row(
     info[I_AY] = out[L.O_AY]
     info[I_AX] = out[L.O_AX]
     info[I_OV] = act[L.A_OVERLAY]
-    info[I_MZ] = out[L.O_MZ]
+    info[I_MZ] = out[L.O_MZ]  # the moment the tires deliver (two-track: M_D, not bounded by the actuator)
+    info[I_MZ_ACT] = act[L.A_MZ]  # the actuator's output, what the ECU commands and knows
     info[I_ALPHA_F] = out[L.O_ALPHA_F]
     info[I_ALPHA_R] = out[L.O_ALPHA_R]
     info[I_AFS] = env[V_AFS]

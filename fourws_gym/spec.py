@@ -28,7 +28,9 @@ __all__ = [
     "ACTION_NAMES",
     "ACTUATOR_MODES",
     "FOURWS_OBS",
+    "FOURWS_OBS_HIGH",
     "FOURWS_OBS_INNOVATION",
+    "FOURWS_OBS_LOW",
     "INFO_BOOL",
     "INFO_NAMES",
     "MU_OBSERVATION_MODES",
@@ -110,7 +112,7 @@ _FOURWS_ROWS: tuple[tuple[str, float | None, str, float, str], ...] = (
     ("delta_f_driver", DELTA_SCALE, "rad", -1, "driver's front road-wheel angle, / 0.15 rad"),
     ("delta_r", None, "rad", -1, "current rear steer angle, / rear limit"),
     ("front_overlay", None, "rad", -1, "current front overlay, / overlay limit (0 if none)"),
-    ("yaw_moment", None, "N m", -1, "current yaw moment, / yaw-moment limit (0 if none)"),
+    ("yaw_moment", None, "N m", -1, "current yaw moment of the actuator, / yaw-moment limit (0 if none)"),
     ("yaw_rate_ref", YAW_RATE_SCALE, "rad/s", -1, "driver's intended yaw rate r_ref, / 1 rad/s"),
     ("front_utilization", 1.0, "-", -1, "front utilization alpha_f / alpha_f,sat (estimated, signed)"),
     ("rear_utilization", 1.0, "-", -1, "rear utilization alpha_r / alpha_r,sat (estimated, signed)"),
@@ -130,6 +132,13 @@ FOURWS_OBS = ObservationSpec(*(tuple(col) for col in zip(*_FOURWS_ROWS)))
 FOURWS_OBS_INNOVATION = ObservationSpec(*(tuple(col) for col in zip(*_FOURWS_ROWS, _INNOVATION_ROW)))
 """FourWS-v0's observation with ``observe_innovation=True`` (17 components: :data:`FOURWS_OBS`,
 then the ECU's low-passed a_y innovation)."""
+
+
+# the range the task kernel clips each observation component to (one loop over these), inside
+# the declared observation space Box(-OBS_LIMIT, OBS_LIMIT); the estimated envelope margin is
+# at most 1 by construction (1 - max |utilization|)
+FOURWS_OBS_LOW = np.full(len(FOURWS_OBS_INNOVATION), -OBS_LIMIT)
+FOURWS_OBS_HIGH = np.array([1.0 if n == "envelope_margin_hat" else OBS_LIMIT for n in FOURWS_OBS_INNOVATION.names])
 
 
 def fourws_observation_spec(width: int) -> ObservationSpec:
@@ -154,6 +163,7 @@ INFO_NAMES = (
     "yaw_rate_ref_linear", "ay_measured", "yaw_rate_measured", "ax_measured",
     "front_utilization_hat", "rear_utilization_hat", "yaw_utilization_hat", "beta_observed",
     "yaw_rate_observed", "vx_observed", "ax", "ay_innovation_raw", "ay_innovation",
+    "yaw_moment_actuator",
 )
 INFO_BOOL = ("inside_envelope",)
 

@@ -406,3 +406,81 @@ def test_filter_state_is_a_copy_of_the_ekf_estimate_matching_the_observation() -
     assert np.all(xh[:, 2] > 10.0) and np.all((xh[:, 3] >= THETA_MIN) & (xh[:, 3] <= THETA_MAX))
     xh[:] = np.nan
     assert np.all(np.isfinite(env.filter_state))
+
+
+# ---- issue 21: every observation lies in the declared observation space ---------------------
+
+# vehicles across the range (built inside the tests): the presets, two-track cars whose
+# yaw-moment limit is tiny next to the moment their unequal drive forces exert (the body moment
+# M_D of the 4WDEV reaches ~1 kN m without any yaw-moment command: 500 x a 2 N m limit), short
+# and long steering ratios, a small rack, each tire model, a light car with a tiny yaw inertia
+RANGE_VEHICLES: dict[str, tuple[str, dict]] = {  # type: ignore[type-arg]
+    "4wdev": ("4wdev", {}),
+    "4wdev_tiny_yaw_limit": ("4wdev", {"actuators": {"yaw_moment_max": 2.0}}),
+    "two_track_brush_ratio_1": (
+        "4wdev",
+        {"steering_ratio": 1.0, "tire": {"model": "brush"}, "actuators": {"yaw_moment_max": 50.0}, "cg_height": 1.2},
+    ),
+    "two_track_linear_ratio_40": ("4wdev", {"steering_ratio": 40.0, "tire": {"model": "linear"}}),
+    "two_track_light": (
+        "4wdev", {"mass": 300.0, "yaw_inertia": 60.0, "road_wheel_angle_max": math.radians(10.0),
+                  "actuators": {"yaw_moment_max": 20.0}},
+    ),
+    "sedan": ("sedan", {}),
+    "sedan_ratio_1": ("sedan", {"steering_ratio": 1.0}),
+}
+
+
+def _range_vehicle(name: str) -> fourws_gym.VehicleParams:
+    preset, changes = RANGE_VEHICLES[name]
+    return fourws_gym.load_vehicle(preset).with_changes(**changes)
+
+
+@pytest.mark.parametrize("name", sorted(RANGE_VEHICLES))
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+def test_observation_space_contains_every_observation(name: str, mode: AutoresetMode) -> None:
+    """Over the full action range (uniform, bang-bang, far out of range), the strongest
+    curriculum steer (steer_level up to 10: the wheels to the rack) on dry and icy roads, with
+    and without the innovation component: ``observation_space.contains`` holds on every step,
+    for the batch and for every final observation. cc5dd6b left the yaw-moment component
+    unclipped: the two-track body moment over the actuator limit reached > 10."""
+    veh = _range_vehicle(name)
+    actuators = "front_rear_yaw" if veh.has_yaw_moment else "front_rear"
+    n = 16
+    for innovation in (False, True):
+        env = FourWSVectorEnv(
+            n, vehicle=veh, actuators=actuators, observe_innovation=innovation, autoreset_mode=mode, dt=0.02,
+            curriculum={"steer_level": (0.5, 10.0), "mu": (0.1, 1.5), "speed_kmh": (20.0, 200.0)},
+        )
+        obs, _ = env.reset(seed=11)
+        assert env.observation_space.contains(obs)
+        rng = np.random.default_rng(5)
+        shape = env.action_space.shape
+        for k in range(450):
+            kind = (k // 150) % 3
+            a = (rng.uniform(-1, 1, shape), np.sign(rng.uniform(-1, 1, shape)), rng.uniform(-40, 40, shape))[kind]
+            obs, _, te, tr, info = env.step(a)
+            assert env.observation_space.contains(obs), (name, k, obs.min(axis=0), obs.max(axis=0))
+            if mode == AutoresetMode.SAME_STEP:
+                for i in np.flatnonzero(te | tr):
+                    assert env.single_observation_space.contains(info["final_obs"][i])
+
+
+def test_yaw_moment_observation_is_the_actuator_output() -> None:
+    """Observation 8 is the yaw-moment actuator's output over its limit (info
+    ``yaw_moment_actuator``, in [-1, 1]); info ``yaw_moment`` stays the moment the tires deliver
+    to the body (two-track M_D), which with unequal wheel loads differs from the actuator's and
+    may exceed its limit: the ECU does not know it and does not observe it."""
+    veh = _range_vehicle("4wdev_tiny_yaw_limit")
+    env = FourWSVectorEnv(8, vehicle=veh, actuators="front_rear_yaw", curriculum={"steer_level": (1.0, 4.0)})
+    env.reset(seed=3)
+    j = FOURWS_OBS.index("yaw_moment")
+    rng = np.random.default_rng(0)
+    beyond = 0
+    for _ in range(400):
+        obs, _, _, _, info = env.step(rng.uniform(-1, 1, (8, 3)))
+        lim = veh.actuators.yaw_moment_max
+        np.testing.assert_allclose(obs[:, j], info["yaw_moment_actuator"] / lim, rtol=1e-6, atol=1e-7)
+        assert np.all(np.abs(info["yaw_moment_actuator"]) <= lim)
+        beyond += int(np.count_nonzero(np.abs(info["yaw_moment"]) > 5.0 * lim))
+    assert beyond > 0  # the body moment M_D does leave the actuator's range here

@@ -85,7 +85,7 @@ class FourWSEnv(gym.Env[np.ndarray, np.ndarray]):
     | 5   | driver's front road-wheel angle               | / 0.15 rad                |
     | 6   | current rear steer angle                      | / rear limit              |
     | 7   | current front overlay (0 if not commanded)    | / overlay limit           |
-    | 8   | current yaw moment (0 if none)                | / yaw-moment limit        |
+    | 8   | current yaw moment of the actuator (0 if none) | / yaw-moment limit       |
     | 9   | driver's intended yaw rate r_ref              | / 1 rad/s                 |
     | 10  | front utilization alpha_f / alpha_f,sat       | estimated, signed         |
     | 11  | rear utilization alpha_r / alpha_r,sat        | estimated, signed         |
@@ -95,6 +95,11 @@ class FourWSEnv(gym.Env[np.ndarray, np.ndarray]):
     | 15  | measured longitudinal acceleration            | / 10 m/s^2                |
     | 16  | EKF a_y innovation, low-passed over 0.1 s (only with ``observe_innovation``) | / 1 m/s^2 |
 
+    Components 6-8 are the actuators' own outputs (after lag and rate limit; info ``delta_r``,
+    ``front_overlay``, ``yaw_moment_actuator``), in [-1, 1]. Info ``yaw_moment`` is the moment
+    the tires deliver to the body instead: on a two-track vehicle M_D of seed 001 eq. 8, which
+    also holds the moment of drive forces that unequal wheel loads let the tires deliver
+    unequally (not bounded by the actuator, not known to the ECU).
     Components 10-13 use the EKF estimate, the nominal vehicle and the given friction. The given
     friction (``friction_estimator``, :class:`~fourws_gym.task.FrictionEstimator`):
     ``"estimate"`` (default) follows the true value through a 0.3 s lag with a per-episode
@@ -185,7 +190,11 @@ class FourWSEnv(gym.Env[np.ndarray, np.ndarray]):
 
     * v0: initial release (the reward, the friction estimator, the info columns
       ``ay_measured`` ... ``ay_innovation`` and the opt-in ``observe_innovation`` were added
-      without changing the default dynamics or observation).
+      without changing the default dynamics or observation); observation 8 is the yaw-moment
+      actuator's output (info ``yaw_moment_actuator``), it was the two-track body moment M_D
+      (info ``yaw_moment``), which could leave the declared Box; every component is clipped to
+      its bound (the sedan's observations are unchanged); ``VehicleParams.road_wheel_angle_max``
+      (default 45 deg) bounds the driver's front road-wheel angle.
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 30}

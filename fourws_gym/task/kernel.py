@@ -35,10 +35,12 @@ _I = {name: j for j, name in enumerate(INFO_NAMES)}
     I_MARGIN, I_COST, I_FYF, I_FYR, I_T, I_AY, I_DFD, I_OV, I_MZ, I_MARGIN_FWS, I_ALPHA_F,
     I_ALPHA_R, I_X, I_Y, I_PSI, I_SW, I_RREF_OBS, I_MU_OBS, I_FZF, I_FZR, I_MARGIN_HAT,
     I_AFS, I_ARS, I_RMAX, I_RREF_LIN, I_AY_M, I_R_M, I_AX_M, I_UF_HAT, I_UR_HAT, I_UY_HAT,
-    I_BETA_OBS, I_R_OBS, I_VX_OBS, I_AX, I_AY_INNOV_RAW, I_AY_INNOV,
+    I_BETA_OBS, I_R_OBS, I_VX_OBS, I_AX, I_AY_INNOV_RAW, I_AY_INNOV, I_MZ_ACT,
 ) = (_I[n] for n in INFO_NAMES)
 NOBS = len(spec.FOURWS_OBS)
 OBS_LIMIT = spec.OBS_LIMIT
+OBS_LOW = spec.FOURWS_OBS_LOW
+OBS_HIGH = spec.FOURWS_OBS_HIGH
 _SCALES = spec.FOURWS_OBS.scales
 S_BETA, S_R, S_VX, S_ACC, S_DELTA = _SCALES[0], _SCALES[1], _SCALES[2], _SCALES[3], _SCALES[5]
 S_INNOV = spec.FOURWS_OBS_INNOVATION.scales[-1]
@@ -100,26 +102,31 @@ def info_row(
 @jit(inline="always")
 def observe_row(info: np.ndarray, p: np.ndarray, obs: np.ndarray) -> None:
     """FourWS-v0's observation (:data:`fourws_gym.spec.FOURWS_OBS`) from an info row; ``p``
-    gives the actuator limits."""
-    lim = OBS_LIMIT
-    obs[0] = _clip(info[I_BETA_OBS] / S_BETA, -lim, lim)
-    obs[1] = _clip(info[I_R_OBS] / S_R, -lim, lim)
-    obs[2] = _clip(info[I_VX_OBS] / S_VX, -lim, lim)
-    obs[3] = _clip(info[I_AY_M] / S_ACC, -lim, lim)
-    obs[4] = _clip(info[I_R_M] / S_R, -lim, lim)
-    obs[5] = _clip(info[I_DFD] / S_DELTA, -lim, lim)
+    gives the actuator limits. Every component is then clipped, in one loop, to its range in
+    :data:`~fourws_gym.spec.FOURWS_OBS_LOW` / :data:`~fourws_gym.spec.FOURWS_OBS_HIGH` (inside
+    the declared ``Box(-5, 5)``)."""
+    obs[0] = info[I_BETA_OBS] / S_BETA
+    obs[1] = info[I_R_OBS] / S_R
+    obs[2] = info[I_VX_OBS] / S_VX
+    obs[3] = info[I_AY_M] / S_ACC
+    obs[4] = info[I_R_M] / S_R
+    obs[5] = info[I_DFD] / S_DELTA
+    # the actuators' own outputs over their limits (the yaw moment the actuator gives, not the
+    # two-track body moment M_D the tires deliver, which the ECU does not know)
     obs[6] = info[I_DR] / p[L.P_RMAX] if p[L.P_RMAX] > 0.0 else 0.0
     obs[7] = info[I_OV] / p[L.P_OMAX] if p[L.P_OMAX] > 0.0 else 0.0
-    obs[8] = info[I_MZ] / p[L.P_MMAX] if p[L.P_MMAX] > 0.0 else 0.0
-    obs[9] = _clip(info[I_RREF_OBS] / S_R, -lim, lim)
-    obs[10] = _clip(info[I_UF_HAT], -lim, lim)
-    obs[11] = _clip(info[I_UR_HAT], -lim, lim)
-    obs[12] = _clip(info[I_UY_HAT], -lim, lim)
-    obs[13] = _clip(info[I_MARGIN_HAT], -lim, 1.0)
-    obs[14] = _clip(info[I_MU_OBS], -lim, lim)
-    obs[15] = _clip(info[I_AX_M] / S_ACC, -lim, lim)
+    obs[8] = info[I_MZ_ACT] / p[L.P_MMAX] if p[L.P_MMAX] > 0.0 else 0.0
+    obs[9] = info[I_RREF_OBS] / S_R
+    obs[10] = info[I_UF_HAT]
+    obs[11] = info[I_UR_HAT]
+    obs[12] = info[I_UY_HAT]
+    obs[13] = info[I_MARGIN_HAT]
+    obs[14] = info[I_MU_OBS]
+    obs[15] = info[I_AX_M] / S_ACC
     if obs.shape[0] > NOBS:  # observe_innovation
-        obs[NOBS] = _clip(info[I_AY_INNOV] / S_INNOV, -lim, lim)
+        obs[NOBS] = info[I_AY_INNOV] / S_INNOV
+    for j in range(obs.shape[0]):
+        obs[j] = _clip(obs[j], OBS_LOW[j], OBS_HIGH[j])
 
 
 @jit(inline="always")
