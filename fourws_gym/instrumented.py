@@ -34,7 +34,7 @@ import numpy as np
 from fourws_gym.physics import layout as L
 from fourws_gym.physics._jit import jit
 from fourws_gym.physics.common import axle_capacities_row, axle_loads_row, longitudinal_split
-from fourws_gym.physics.ekf import NXH, ekf_step_row
+from fourws_gym.physics.ekf import NXH, ekf_step_row, variance_ceiling
 from fourws_gym.physics.envelope import envelope_row
 from fourws_gym.physics.rng import EPISODE_DRAW, hash_normal, hash_normal_pair, hash_uniform
 from fourws_gym.physics.vehicle import outputs_row, plant_step_row
@@ -215,6 +215,7 @@ def instrumented_reset_row(
     for a in range(3):
         P[a, a] = vc[VC_P0 + a] * vc[VC_P0 + a]
     P[3, 3] = vc[VC_P0_THETA] * vc[VC_P0_THETA]
+    variance_ceiling(P)  # an initial variance beyond the filter's domain starts at its ceiling
     for j in range(NE):
         ecu[j] = 0.0
     ecu[E_GYRO_BIAS] = vc[VC_GYRO_BIAS] * hash_normal(key, episode, EPISODE_DRAW, CH_GYRO_BIAS)

@@ -28,6 +28,7 @@ import numpy as np
 from fourws_gym.config import check_range, from_dict, read_yaml
 from fourws_gym.physics import layout as L
 from fourws_gym.physics.common import GRAVITY, MAX_STEERING_WHEEL, understeer_gradient
+from fourws_gym.physics.ekf import MEASUREMENT_STD_MIN
 
 PRESETS = resources.files("fourws_gym") / "presets" / "vehicles"
 
@@ -352,7 +353,9 @@ class EKFParams:
     measurement (R).
 
     :param process_noise_std: per-step process noise of (beta [rad], r [rad/s], v_x [m/s])
-    :param measurement_noise_std: measurement noise of (a_y [m/s^2], r [rad/s])
+    :param measurement_noise_std: measurement noise of (a_y [m/s^2], r [rad/s]), each in
+        [1e-6, 100] (:data:`~fourws_gym.physics.ekf.MEASUREMENT_STD_MIN`: a smaller variance is
+        lost next to the predicted measurement covariance in double precision)
     :param initial_std: initial estimate standard deviation of (beta, r, v_x)
     :param stiffness_process_noise_std: per-step random-walk noise of theta [-]; 0 turns the
         adaptation off: theta stays 1 and the filter is the fixed-stiffness one exactly
@@ -375,7 +378,10 @@ class EKFParams:
             if len(values) != n:
                 raise ValueError(f"{name}={values!r} must have {n} entries")
             for i, v in enumerate(values):
-                check_range(f"{name}[{i}]", float(v), 0.0, 100.0, low_inclusive=False)
+                if name == "measurement_noise_std":
+                    check_range(f"{name}[{i}]", float(v), MEASUREMENT_STD_MIN, 100.0)
+                else:
+                    check_range(f"{name}[{i}]", float(v), 0.0, 100.0, low_inclusive=False)
         check_range("stiffness_process_noise_std", self.stiffness_process_noise_std, 0.0, 0.1)
         check_range("stiffness_initial_std", self.stiffness_initial_std, 0.0, 1.0)
 

@@ -607,3 +607,72 @@ def test_beta_error_with_the_plant_stiffness_off(sedan: VehicleParams, friction:
             nominal_bound = friction == "true" and f == 1.0 and not saturating
             if nominal_bound and "seed000" not in name and "low_mu" not in name:
                 assert rmse <= 0.1, (name, rmse)
+
+
+# ---- issue 21: every tuning EKFParams accepts keeps the filter finite --------------------------
+
+# two tunings the fuzz drew on cc5dd6b (seed 2, configurations 24 and 149): the accelerometer
+# trusted to 1e-6 m/s^2 (1e-7 there) while the sensor's noise is 3 m/s^2 and, in the second, a
+# sideslip process noise of 100 rad per step; the filter chased the noise (r_hat ~ 1e3 rad/s,
+# vx_hat ~ 1e127 m/s) until its covariance overflowed: FloatingPointError from the env's step
+MISTUNED = {
+    "chases_ay_noise": (
+        {"process_noise_std": [6.6e-4, 3.27, 0.0658], "measurement_noise_std": [1e-6, 13.67],
+         "initial_std": [0.735, 3.05e-4, 1e-7], "stiffness_process_noise_std": 3.35e-3, "stiffness_initial_std": 0.607},
+        {"lateral_accel_noise_std": 3.18, "yaw_rate_noise_std": 0.388, "longitudinal_accel_noise_std": 5.0,
+         "gyro_bias_std": 0.016},
+        0.005,
+    ),
+    "huge_sideslip_noise": (
+        {"process_noise_std": [100.0, 2.9e-6, 10.0], "measurement_noise_std": [6.3e-6, 7.59],
+         "initial_std": [1.8e-4, 2.5e-5, 0.102], "stiffness_process_noise_std": 4.2e-3, "stiffness_initial_std": 0.746},
+        {"lateral_accel_noise_std": 2.73, "yaw_rate_noise_std": 0.0328, "longitudinal_accel_noise_std": 0.86,
+         "gyro_bias_std": 0.0375},
+        0.01,
+    ),
+}
+
+
+@pytest.mark.parametrize("case", sorted(MISTUNED))
+def test_mistuned_filter_stays_finite(case: str) -> None:
+    """A tuning that disagrees with the sensors by seven orders of magnitude gives a useless
+    estimate, but a finite one inside the filter's domain (|r| <= 10 rad/s, v_x <= 100 m/s, each
+    variance at most the square of its range): the env never raises on a setting it accepted."""
+    import fourws_gym as fw
+    from fourws_gym.physics import ekf as E
+
+    ceiling = np.array([0.6**2, 10.0**2, 100.0**2, 1.0])  # the documented clamps, squared
+    ekf, sensors, dt = MISTUNED[case]
+    env = fw.FourWSVectorEnv(64, ekf=ekf, sensors=sensors, dt=dt, actuators="rear",
+                             curriculum={"steer_level": (1.0, 6.0)})
+    env.reset(seed=1)
+    rng = np.random.default_rng(0)
+    peak_r = peak_v = 0.0
+    peak_var = np.zeros(4)
+    for _ in range(int(3.0 / dt)):
+        obs, r, *_ = env.step(rng.uniform(-1, 1, (64, 1)))  # cc5dd6b: FloatingPointError
+        assert env.observation_space.contains(obs) and np.isfinite(r).all()
+        xh, P = env.core.xh, env.core.P
+        assert np.all(np.isfinite(P))
+        peak_r, peak_v = max(peak_r, float(np.abs(xh[:, 1]).max())), max(peak_v, float(xh[:, 2].max()))
+        peak_var = np.maximum(peak_var, np.diagonal(P, axis1=1, axis2=2).max(axis=0))
+    assert peak_r <= 10.0 and peak_v <= 100.0
+    assert np.all(peak_var <= ceiling * (1 + 1e-12))
+    assert (E.YAW_RATE_CLAMP, E.SPEED_CLAMP) == (10.0, 100.0) and np.array_equal(E.VARIANCE_CEILING, ceiling)
+
+
+def test_measurement_noise_below_the_resolvable_bound_is_refused() -> None:
+    """1e-7 m/s^2 (a variance of 1e-14, below double precision next to the predicted measurement
+    covariance) was accepted; it is refused when the env is built, naming the field and bound,
+    and the public ekf_step refuses an R below 1e-12."""
+    import fourws_gym as fw
+    from fourws_gym.physics.ekf import ekf_step
+
+    with pytest.raises(ValueError, match=r"ekf: measurement_noise_std\[0\]=1e-07 is out of range; allowed: 1e-06 <="):
+        fw.FourWSVectorEnv(2, ekf={"measurement_noise_std": [1e-7, 0.005]})
+    sedan = load_vehicle("sedan")
+    ekf = EKFParams()
+    x0 = np.array([[0.0, 0.0, 20.0, 1.0]])
+    with pytest.raises(ValueError, match=r"R's at least 1e-12"):
+        ekf_step(x0, ekf.P0, np.zeros((1, 4)), np.zeros((1, 4)), np.zeros((1, 2)), 1.0, sedan, ekf.Q,
+                 np.diag([1e-14, 1e-4]), 0.01)

@@ -214,6 +214,11 @@ def test_sensor_and_ekf_params_validation() -> None:
         EKFParams(measurement_noise_std=(0.1,))  # type: ignore[arg-type]
     with pytest.raises(ValueError, match=r"initial_std\[2\]=nan"):
         EKFParams(initial_std=(0.1, 0.1, math.nan))
+    # issue 21: a measurement variance below 1e-12 is lost in double precision (the filter
+    # chased the accelerometer's noise to NaN); the bound is part of the message
+    with pytest.raises(ValueError, match=r"measurement_noise_std\[0\]=1e-07 is out of range; allowed: 1e-06 <= "):
+        EKFParams(measurement_noise_std=(1e-7, 0.005))
+    assert EKFParams(measurement_noise_std=(1e-6, 1e-6)).R[0, 0] == 1e-12
 
 
 def test_road_wheel_angle_max_default_and_vehicle_files_without_it(tmp_path: Path, sedan: VehicleParams) -> None:

@@ -34,8 +34,14 @@ C' = theta C, q = C'/(3 D), z = tan alpha gives dF/dtheta = (dF/dz) z / theta, 0
 saturated; linear F = -theta C alpha gives -C alpha). Update with the Joseph form
 P = (I - K C) P (I - K C)^T + K R K^T, then symmetrised, which keeps P symmetric positive
 semi-definite (definite while theta's variance is positive). After the update v_x is kept
-above the model's minimum speed, |beta| below 0.6 rad and theta inside [0.5, 1.5] (the
-filter's model is meaningless beyond; the envs end an episode well before).
+between the model's minimum speed and :data:`SPEED_CLAMP` (100 m/s), |r| below
+:data:`YAW_RATE_CLAMP` (10 rad/s), |beta| below 0.6 rad and theta inside [0.5, 1.5] (the
+filter's model is meaningless beyond; the envs end an episode well before), and each variance
+below the square of that range (:data:`VARIANCE_CEILING`). With the innovation covariance
+floored at R (exact in exact arithmetic, see :func:`ekf_step_row`) these keep the filter finite
+for every tuning ``EKFParams`` accepts, however badly it matches the sensors (a filter told the
+accelerometer is 10^7 times better than it is chased its noise to r = 10^3 rad/s, v_x = 10^127
+m/s and overflowed); none of them acts on a well-tuned filter.
 """
 
 from __future__ import annotations
@@ -58,20 +64,36 @@ from fourws_gym.physics.tires import brush_fy_dfy_scalar, friction_reduction_sca
 __all__ = [
     "GATE_HIGH",
     "GATE_LOW",
+    "MEASUREMENT_STD_MIN",
     "NXH",
+    "SPEED_CLAMP",
     "THETA_MAX",
     "THETA_MIN",
+    "VARIANCE_CEILING",
+    "YAW_RATE_CLAMP",
     "ekf_batch",
     "ekf_jacobians",
     "ekf_step",
     "ekf_step_row",
     "stiffness_gate",
+    "variance_ceiling",
 ]
 
 NXH = 4  # filter states: beta, r, v_x, theta
 BETA_CLAMP = 0.6
 THETA_MIN = 0.5  # range of the cornering-stiffness scale theta [-]
 THETA_MAX = 1.5
+# the rest of the filter model's domain: |r| (a yaw-rate gyro's range is 1.7-5 rad/s) and v_x
+# (the maneuvers' speeds end at 70 m/s) [rad/s, m/s]
+YAW_RATE_CLAMP = 10.0
+SPEED_CLAMP = 100.0
+# ceiling of each state's variance: the square of its clamp (theta: of its range); a larger
+# variance carries no information the clamps leave, and bounding it keeps P finite when the
+# tuning makes the filter chase noise (P <- D P D, D diagonal: still symmetric PSD)
+VARIANCE_CEILING = (BETA_CLAMP**2, YAW_RATE_CLAMP**2, SPEED_CLAMP**2, (THETA_MAX - THETA_MIN) ** 2)
+# smallest measurement noise standard deviation [m/s^2, rad/s]: its variance (1e-12) must stay
+# resolvable next to the predicted measurement covariance in double precision
+MEASUREMENT_STD_MIN = 1.0e-6
 # theta's gain is faded out between these utilizations u = |tan alpha| / z_sat of the more
 # utilized axle: at the limit the forces no longer depend on C (brush: dF/dtheta =
 # -C z (1 - u)^2, 0 from u = 1 on), and with an axle saturated beta and theta are not
@@ -181,6 +203,24 @@ def _sandwich(A: np.ndarray, P: np.ndarray, out: np.ndarray, T: np.ndarray) -> N
             out[j, i] = v
 
 
+@jit(inline="always")
+def variance_ceiling(P: np.ndarray) -> None:
+    """Scale row and column i of ``P`` by sqrt(ceiling_i / P_ii) where P_ii exceeds
+    :data:`VARIANCE_CEILING` (a diagonal congruence: P stays symmetric PSD)."""
+    d0 = math.sqrt(VARIANCE_CEILING[0] / P[0, 0]) if P[0, 0] > VARIANCE_CEILING[0] else 1.0
+    d1 = math.sqrt(VARIANCE_CEILING[1] / P[1, 1]) if P[1, 1] > VARIANCE_CEILING[1] else 1.0
+    d2 = math.sqrt(VARIANCE_CEILING[2] / P[2, 2]) if P[2, 2] > VARIANCE_CEILING[2] else 1.0
+    d3 = math.sqrt(VARIANCE_CEILING[3] / P[3, 3]) if P[3, 3] > VARIANCE_CEILING[3] else 1.0
+    if d0 == 1.0 and d1 == 1.0 and d2 == 1.0 and d3 == 1.0:
+        return
+    d = (d0, d1, d2, d3)
+    for i in range(NXH):
+        for j in range(NXH):
+            P[i, j] *= d[i] * d[j]
+    for i in range(NXH):
+        P[i, i] = min(P[i, i], VARIANCE_CEILING[i])
+
+
 @jit
 def ekf_step_row(
     xh: np.ndarray,
@@ -262,7 +302,12 @@ def ekf_step_row(
     s01 = c0 * ph01 + c1 * ph11 + c2 * ph21 + c3 * ph31
     s10 = ph10
     s11 = ph11 + rr[1]
-    det = s00 * s11 - s01 * s10
+    # S = C Pp C^T + R: s00 >= r0, s11 >= r1 and det S >= s00 r1 (its Schur complement is at
+    # least r1) for any PSD Pp; smaller computed values are round-off (an ill-conditioned
+    # tuning), and the floors keep S invertible. They never act on a well-conditioned filter.
+    s00 = max(s00, rr[0])
+    s11 = max(s11, rr[1])
+    det = max(s00 * s11 - s01 * s10, s00 * rr[1])
     i00 = s11 / det
     i01 = -s01 / det
     i10 = -s10 / det
@@ -305,6 +350,13 @@ def ekf_step_row(
     vmin = p[L.P_VMIN]
     if xh[2] < vmin:
         xh[2] = vmin
+    elif xh[2] > SPEED_CLAMP:
+        xh[2] = SPEED_CLAMP
+    if xh[1] > YAW_RATE_CLAMP:
+        xh[1] = YAW_RATE_CLAMP
+    elif xh[1] < -YAW_RATE_CLAMP:
+        xh[1] = -YAW_RATE_CLAMP
+    variance_ceiling(P)
     if xh[0] > BETA_CLAMP:
         xh[0] = BETA_CLAMP
     elif xh[0] < -BETA_CLAMP:
@@ -448,10 +500,11 @@ def ekf_step(
     rr = np.ascontiguousarray(np.diag(np.asarray(R, dtype=float)))
     if (
         q.shape != (NXH,) or rr.shape != (2,) or np.any(q[:3] <= 0) or not q[3] >= 0
-        or np.any(rr <= 0)
+        or np.any(rr < MEASUREMENT_STD_MIN**2)
     ):
         raise ValueError(
-            "Q must be (4, 4) and R (2, 2), both with positive diagonals (Q's theta entry >= 0)"
+            "Q must be (4, 4) and R (2, 2), both with positive diagonals (Q's theta entry >= 0, R's at "
+            f"least {MEASUREMENT_STD_MIN**2:g}: a standard deviation of at least {MEASUREMENT_STD_MIN:g})"
         )
     if not (math.isfinite(dt) and dt > 0):
         raise ValueError(f"dt={dt!r} must be > 0 s")
