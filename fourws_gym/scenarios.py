@@ -47,7 +47,7 @@ from typing import Any
 import numpy as np
 
 from fourws_gym import maneuvers as M
-from fourws_gym.config import check_range, read_yaml
+from fourws_gym.config import check_range, is_real, read_yaml
 from fourws_gym.params import VehicleParams
 from fourws_gym.physics.common import GRAVITY
 
@@ -359,30 +359,54 @@ def make_scenario(name: str, vehicle: VehicleParams) -> M.Maneuver:
 _SERIES_KEYS = {"t_s", "steering_wheel_deg", "speed_kmh", "mu", "duration", "coast_from", "name"}
 
 
+def _series_numbers(key: str, value: object, scalar_ok: bool) -> np.ndarray:
+    """``value`` of time-series key ``key`` as a float array (0-d for a scalar); ``ValueError``
+    naming the key and the value unless it is a real number (``scalar_ok``) or a 1-D sequence
+    of them (strings, booleans, None, empty, nested or ragged lists are refused)."""
+    what = "a number or a 1-D array of numbers" if scalar_ok else "a 1-D array of numbers"
+    arr = None
+    if not isinstance(value, str | bytes) and value is not None:
+        try:
+            arr = np.asarray(value)
+        except (TypeError, ValueError):
+            arr = None
+    if arr is None or arr.dtype.kind not in "iuf" or arr.ndim > 1 or (arr.ndim == 0 and not scalar_ok) or arr.size == 0:
+        raise ValueError(f"scenario: {key}={value!r} must be {what}")
+    return arr.astype(float)
+
+
 def maneuver_from_series(spec: Mapping[str, Any]) -> M.Maneuver:
     """Maneuver from user time series: ``t_s`` with ``steering_wheel_deg`` (arrays), ``speed_kmh``
     and ``mu`` (scalars or arrays on the same ``t_s``), optional ``duration`` [s],
-    ``coast_from`` [s] (throttle released) and ``name``."""
+    ``coast_from`` [s] (throttle released) and ``name``. Every value is a real number or an
+    array of them (a string such as ``speed_kmh='80'`` is refused, naming the key)."""
+    if not isinstance(spec, Mapping):
+        raise ValueError(f"scenario={spec!r} must be a mapping of time series")
     unknown = sorted(set(spec) - _SERIES_KEYS)
     if unknown:
         raise ValueError(f"scenario: unknown key(s) {unknown}; valid: {sorted(_SERIES_KEYS)}")
     if "t_s" not in spec or "steering_wheel_deg" not in spec:
         raise ValueError("scenario: a time-series scenario needs t_s and steering_wheel_deg")
-    t = np.asarray(spec["t_s"], dtype=float)
-    steering = M.table_steer(t, np.asarray(spec["steering_wheel_deg"], dtype=float))
-    sp = spec.get("speed_kmh", 80.0)
-    coast = float(spec.get("coast_from", M.NO_JUMP))
-    if np.ndim(sp):
-        speed = M.SpeedProfile.from_series(t, np.asarray(sp, dtype=float))
+    t = _series_numbers("t_s", spec["t_s"], scalar_ok=False)
+    steering = M.table_steer(t, _series_numbers("steering_wheel_deg", spec["steering_wheel_deg"], scalar_ok=False))
+    sp = _series_numbers("speed_kmh", spec.get("speed_kmh", 80.0), scalar_ok=True)
+    coast = M.NO_JUMP
+    if "coast_from" in spec:
+        if not is_real(spec["coast_from"]):
+            raise ValueError(f"scenario: coast_from={spec['coast_from']!r} must be a number")
+        coast = float(spec["coast_from"])
+    if sp.ndim:
+        speed = M.SpeedProfile.from_series(t, sp)
         speed = M.SpeedProfile(speed.speed, table=speed.table, table_dt=speed.table_dt, coast_from=coast)
     else:
         speed = M.SpeedProfile.from_kmh(float(sp), coast_from=coast)
-    mu = spec.get("mu", 1.0)
-    friction = (
-        M.FrictionProfile.from_series(t, np.asarray(mu, dtype=float))
-        if np.ndim(mu) else M.FrictionProfile(float(mu))
-    )
-    duration = float(spec.get("duration", float(t[-1])))
+    mu = _series_numbers("mu", spec.get("mu", 1.0), scalar_ok=True)
+    friction = M.FrictionProfile.from_series(t, mu) if mu.ndim else M.FrictionProfile(float(mu))
+    duration = float(t[-1])
+    if "duration" in spec:
+        if not is_real(spec["duration"]):
+            raise ValueError(f"scenario: duration={spec['duration']!r} must be a number")
+        duration = float(spec["duration"])
     return M.Maneuver(steering, speed, friction, duration, name=str(spec.get("name", "time_series")))
 
 

@@ -130,6 +130,42 @@ CASES: list[tuple[str, Callable[[], Any], str]] = [
         r"randomize_cg=0.1 m would move the CoG",
     ),
     ("unknown env argument", lambda: fw.FourWSEnv(actuator="rear"), r"unknown argument\(s\) \['actuator'\]"),
+    # issue 21: a time series accepted strings (speed_kmh='80' ran at 80 km/h)
+    (
+        "time series speed_kmh='80'",
+        lambda: fw.FourWSEnv(scenario={"t_s": [0.0, 1.0], "steering_wheel_deg": [0.0, 10.0], "speed_kmh": "80"}),
+        r"scenario: speed_kmh='80' must be a number or a 1-D array of numbers",
+    ),
+    (
+        "time series mu='0.5'",
+        lambda: fw.FourWSEnv(scenario={"t_s": [0.0, 1.0], "steering_wheel_deg": [0.0, 10.0], "mu": "0.5"}),
+        r"scenario: mu='0.5' must be a number",
+    ),
+    (
+        "time series steering_wheel_deg=['0', '10']",
+        lambda: fw.FourWSEnv(scenario={"t_s": [0.0, 1.0], "steering_wheel_deg": ["0", "10"]}),
+        r"scenario: steering_wheel_deg=\['0', '10'\] must be a 1-D array of numbers",
+    ),
+    (
+        "time series speed_kmh=[80, '90']",
+        lambda: fw.FourWSEnv(scenario={"t_s": [0.0, 1.0], "steering_wheel_deg": [0.0, 10.0], "speed_kmh": [80, "90"]}),
+        r"scenario: speed_kmh=\[80, '90'\] must be a number",
+    ),
+    (
+        "time series t_s=True",
+        lambda: fw.FourWSEnv(scenario={"t_s": True, "steering_wheel_deg": [0.0, 10.0]}),
+        r"scenario: t_s=True must be a 1-D array of numbers",
+    ),
+    (
+        "time series duration='5'",
+        lambda: fw.FourWSEnv(scenario={"t_s": [0.0, 1.0], "steering_wheel_deg": [0.0, 10.0], "duration": "5"}),
+        r"scenario: duration='5' must be a number",
+    ),
+    (
+        "time series coast_from='1'",
+        lambda: fw.FourWSEnv(scenario={"t_s": [0.0, 1.0], "steering_wheel_deg": [0.0, 10.0], "coast_from": "1"}),
+        r"scenario: coast_from='1' must be a number",
+    ),
     (
         "with_changes(road_wheel_angle_max=2)",
         lambda: SEDAN.with_changes(road_wheel_angle_max=2.0),
