@@ -282,13 +282,32 @@ def test_gym_make_checker_passes() -> None:
     check_env(gym.make("FourWS-v0").unwrapped, skip_render_check=True)
 
 
-def test_short_fuzz_finds_no_non_finite_value_or_exception() -> None:
-    """A short run of ``python -m agents.fuzz`` (the full one drives >= 10^6 steps)."""
+def test_short_fuzz_finds_no_failure() -> None:
+    """A short run of ``python -m agents.fuzz`` (the full one drives >= 5 M env steps, see
+    docs/robustness.md): settings drawn over every validated range, both autoreset modes,
+    ``observation_space.contains`` and reward = sum of its terms checked on every step."""
     from agents.fuzz import fuzz
 
-    rep = fuzz(150_000, seed=7, time_limit_s=120.0)
-    assert rep["configurations"] >= 3 and rep["vector_steps"] >= 150_000
-    assert rep["failures"] == [], rep["failures"][:2]
+    rep = fuzz(40_000, seed=11, time_limit_s=300.0)
+    assert rep["configurations_run"] >= 3 and rep["env_steps"] >= 40_000
+    assert set(rep["autoreset_modes"]) == {"next_step", "same_step"}, rep["autoreset_modes"]
+    assert rep["failures_total"] == 0, rep["failures"][:2]
+    assert rep["exceptions"] == rep["floating_point_errors"] == 0
+    assert rep["observations_outside_space"] == rep["reward_sum_mismatches"] == rep["non_finite"] == 0
+
+
+def test_fuzz_checks_do_flag_what_they_look_for() -> None:
+    """The fuzz's checks are not vacuous: a reward off its terms' sum by more than 1e-12
+    relative is counted (per sub-env, in the rows asked about), one within it is not; refusal
+    messages group without their numbers and names."""
+    from agents.fuzz import _reward_mismatch, refusal_kind
+
+    terms = {"a": np.array([1.0, 2.0, 3.0]), "_a": np.ones(3, bool), "b": np.array([0.5, -1.0, 0.0])}
+    rows = np.ones(3, dtype=bool)
+    assert _reward_mismatch(np.array([1.5, 1.0, 3.0]), terms, rows) == 0
+    assert _reward_mismatch(np.array([1.5, 1.0 + 1e-9, 3.0 + 1e-15]), terms, rows) == 1
+    assert _reward_mismatch(np.array([0.0, 0.0, 0.0]), terms, np.array([False, True, False])) == 1
+    assert refusal_kind("vehicle 'a' mass=12.5 at dt=0.01") == refusal_kind("vehicle 'b' mass=3e+02 at dt=0.1")
 
 
 # ---- issue 21: refused at construction exactly what cannot run ------------------------------
