@@ -154,7 +154,33 @@ def _clip(v: float, lo: float, hi: float) -> float:
 def sample_scenario(key: np.int64, ep: np.int64, cu: np.ndarray, pn: np.ndarray, s: np.ndarray) -> None:
     """Draw episode ``ep`` of the env seeded ``key`` from the curriculum row ``cu`` into the
     scenario row ``s`` (distribution documented on :class:`Curriculum`; ``pn`` is the
-    nominal vehicle, which scales the steering amplitude)."""
+    nominal vehicle, which scales the steering amplitude): :func:`_draw_scenario`, then the
+    steering amplitude held at the steering wheel's end stop (:func:`_cap_steering`)."""
+    _draw_scenario(key, ep, cu, pn, s)
+    _cap_steering(s, pn)
+
+
+@jit
+def _cap_steering(s: np.ndarray, pn: np.ndarray) -> None:
+    """Hold the drawn steering amplitude at the steering wheel's end stop (steering_ratio x
+    road_wheel_angle_max), the multisine's components scaled with it. Above the critical speed
+    of an oversteering car 1 + K v^2 < 0 (no steady state): the steer for mu g has the wrong
+    sign and min(level x it, 540 deg) no bound on its magnitude, which this cap gives. (Kept
+    apart from the draw, which the stop never touches on the default cars, so that their draws
+    keep every bit: the kernels' fast-math reassociates a changed expression.)"""
+    amp = s[M.S_AMP]
+    stop = M.steering_wheel_stop(pn)
+    if abs(amp) <= stop:
+        return
+    scale = stop / abs(amp)
+    s[M.S_AMP] = amp * scale
+    for k in range(M.N_MULTISINE):
+        s[M.S_MS_A + k] *= scale
+
+
+@jit
+def _draw_scenario(key: np.int64, ep: np.int64, cu: np.ndarray, pn: np.ndarray, s: np.ndarray) -> None:
+    """The draw of :func:`sample_scenario` before the end-stop cap."""
     for j in range(s.shape[0]):
         s[j] = 0.0
 
@@ -193,9 +219,7 @@ def sample_scenario(key: np.int64, ep: np.int64, cu: np.ndarray, pn: np.ndarray,
     # default skew 2 on (0.2, 4.5): median 1.3, up to 4.5 (FMVSS 126's largest is ~4.2)
     level = cu[CU_LEVEL_MIN] + (cu[CU_LEVEL_MAX] - cu[CU_LEVEL_MIN]) * uu ** cu[CU_LEVEL_SKEW]
     sign = 1.0 if u(11) < 0.5 else -1.0
-    # at most 540 deg and the steering wheel's end stop (steering_ratio x road_wheel_angle_max);
-    # |.|: above the critical speed of an oversteering car 1 + K v^2 < 0 (no steady state)
-    amp = sign * min(abs(level * sw_lim), math.radians(540.0), M.steering_wheel_stop(pn))
+    amp = sign * min(level * sw_lim, math.radians(540.0))
     t_start = 0.3 + 1.0 * u(14)
     s[M.S_T0] = t_start
     if s[M.S_AX_T1] == 0.0 and u(35) < cu[CU_P_COAST]:
