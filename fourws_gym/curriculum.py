@@ -55,7 +55,9 @@ class Curriculum:
     ``steer_level_skew``; default 0.2 + 4.3 u^2) x the steering-wheel angle whose linear
     steady state reaches mu g: by default median 1.3x, up to 4.5x (FMVSS 126's largest
     amplitude at 80 km/h is about 4.2x), so most episodes push past the grip limit; capped at
-    540 deg at the wheel; random sign, start
+    540 deg at the wheel and at the steering wheel's end stop (``steering_ratio x
+    road_wheel_angle_max``; a multisine's four components, each up to half that amplitude, may
+    add up to more: the driver's steer stops at the end stop); random sign, start
     0.3-1.3 s. Speed uniform in ``speed_kmh``; with ``accel_probability`` an acceleration
     window of 1-3 s at -3..2 m/s^2; with ``coast_probability`` (and no acceleration window)
     the driver releases the throttle when the steering starts and coasts, as FMVSS 126 and
@@ -152,7 +154,33 @@ def _clip(v: float, lo: float, hi: float) -> float:
 def sample_scenario(key: np.int64, ep: np.int64, cu: np.ndarray, pn: np.ndarray, s: np.ndarray) -> None:
     """Draw episode ``ep`` of the env seeded ``key`` from the curriculum row ``cu`` into the
     scenario row ``s`` (distribution documented on :class:`Curriculum`; ``pn`` is the
-    nominal vehicle, which scales the steering amplitude)."""
+    nominal vehicle, which scales the steering amplitude): :func:`_draw_scenario`, then the
+    steering amplitude held at the steering wheel's end stop (:func:`_cap_steering`)."""
+    _draw_scenario(key, ep, cu, pn, s)
+    _cap_steering(s, pn)
+
+
+@jit
+def _cap_steering(s: np.ndarray, pn: np.ndarray) -> None:
+    """Hold the drawn steering amplitude at the steering wheel's end stop (steering_ratio x
+    road_wheel_angle_max), the multisine's components scaled with it. Above the critical speed
+    of an oversteering car 1 + K v^2 < 0 (no steady state): the steer for mu g has the wrong
+    sign and min(level x it, 540 deg) no bound on its magnitude, which this cap gives. (Kept
+    apart from the draw, which the stop never touches on the default cars, so that their draws
+    keep every bit: the kernels' fast-math reassociates a changed expression.)"""
+    amp = s[M.S_AMP]
+    stop = M.steering_wheel_stop(pn)
+    if abs(amp) <= stop:
+        return
+    scale = stop / abs(amp)
+    s[M.S_AMP] = amp * scale
+    for k in range(M.N_MULTISINE):
+        s[M.S_MS_A + k] *= scale
+
+
+@jit
+def _draw_scenario(key: np.int64, ep: np.int64, cu: np.ndarray, pn: np.ndarray, s: np.ndarray) -> None:
+    """The draw of :func:`sample_scenario` before the end-stop cap."""
     for j in range(s.shape[0]):
         s[j] = 0.0
 

@@ -47,7 +47,7 @@ from typing import Any
 import numpy as np
 
 from fourws_gym import maneuvers as M
-from fourws_gym.config import check_range, read_yaml
+from fourws_gym.config import check_range, is_real, read_yaml
 from fourws_gym.params import VehicleParams
 from fourws_gym.physics.common import GRAVITY
 
@@ -55,6 +55,7 @@ __all__ = [
     "EVALUATION_SCENARIOS",
     "SCENARIOS",
     "SISResult",
+    "check_steering_reach",
     "fmvss126_amplitude_deg",
     "fmvss126_maneuver",
     "fmvss126_series",
@@ -119,9 +120,11 @@ def slowly_increasing_steer(vehicle: VehicleParams, speed_kmh: float = FMVSS126_
 
     vals = []
     peak = 0.0
+    # the steering wheel turns up to its end stop (720 deg, or less when the rack stops first)
+    sw_max_deg = min(720.0, math.degrees(vehicle.steering_ratio * vehicle.road_wheel_angle_max))
     for sign in (1.0, -1.0):
         man = M.Maneuver(
-            M.ramp_steer(sign * 13.5, t0=0.5, max_deg=720.0), M.SpeedProfile.from_kmh(speed_kmh),
+            M.ramp_steer(sign * 13.5, t0=0.5, max_deg=sw_max_deg), M.SpeedProfile.from_kmh(speed_kmh),
             M.FrictionProfile(1.0), 40.0, name="sis",
         )
         tr = simulate(vehicle, man, stop_beta=None)
@@ -129,12 +132,15 @@ def slowly_increasing_steer(vehicle: VehicleParams, speed_kmh: float = FMVSS126_
         sw = sign * np.degrees(tr.delta_f_driver) * vehicle.steering_ratio
         reach = np.flatnonzero(ay >= 0.5)
         end = int(reach[0]) if reach.size else len(ay)
+        stopped = np.flatnonzero(sw >= sw_max_deg * (1.0 - 1.0e-9))  # held at the end stop from here
+        if stopped.size:
+            end = min(end, int(stopped[0]) + 1)
         ay, sw = ay[:end], sw[:end]
         sel = (ay >= 0.1) & (ay <= 0.375)
         if sel.sum() < 5:
             raise ValueError(
                 f"slowly increasing steer: vehicle {vehicle.name!r} does not reach 0.375 g at {speed_kmh} km/h "
-                f"(peak {ay.max():.2f} g): FMVSS 126's A is undefined"
+                f"(peak {ay.max():.2f} g, steering wheel up to {sw_max_deg:.0f} deg): FMVSS 126's A is undefined"
             )
         slope, icpt = np.polyfit(sw[sel], ay[sel], 1)
         vals.append((0.3 - icpt) / slope)
@@ -305,6 +311,35 @@ EVALUATION_SCENARIOS = (
 FRICTION_DROP_SCENARIOS = ("mu_jump", "friction_drop")
 
 
+def check_steering_reach(maneuver: M.Maneuver, vehicle: VehicleParams, dt: float = 0.01, role: str = "vehicle") -> None:
+    """Refuse a maneuver that turns the steering wheel past ``vehicle``'s end stop
+    (``steering_ratio x road_wheel_angle_max``, :attr:`VehicleParams.steering_wheel_max`): the
+    front road wheels would have to turn past the rack. The profile is read at the times an
+    env with control step ``dt`` reads it; a path-following maneuver (closed loop) passes (its
+    driver stops at the end stop).
+
+    :param maneuver: the maneuver
+    :param vehicle: the vehicle that drives it
+    :param dt: control step [s]
+    :param role: how the message names the vehicle (``"vehicle"``, ``"plant"``)
+    """
+    s, tab = maneuver.to_arrays()
+    peak, t_peak = M.peak_steering_wheel(s, tab, maneuver.duration, dt)
+    stop = vehicle.steering_wheel_max
+    if peak <= stop * (1.0 + 1.0e-12):
+        return
+    ratio = vehicle.steering_ratio
+    rack = math.degrees(vehicle.road_wheel_angle_max)
+    raise ValueError(
+        f"scenario {maneuver.name!r} turns the steering wheel to {math.degrees(peak):.1f} deg (at t={t_peak:.2f} s): "
+        f"with steering_ratio={ratio!r} of {role} {vehicle.name!r} that is a front road-wheel angle of "
+        f"{math.degrees(peak / ratio):.1f} deg, past its road_wheel_angle_max={rack:.1f} deg (allowed: "
+        f"|steering-wheel angle| <= steering_ratio x road_wheel_angle_max = {math.degrees(stop):.1f} deg); "
+        f"raise steering_ratio to at least {peak / vehicle.road_wheel_angle_max:.3g} or road_wheel_angle_max "
+        f"(at most 60 deg), or lower the steering amplitude"
+    )
+
+
 def make_scenario(name: str, vehicle: VehicleParams) -> M.Maneuver:
     """The named scenario for ``vehicle``.
 
@@ -324,30 +359,54 @@ def make_scenario(name: str, vehicle: VehicleParams) -> M.Maneuver:
 _SERIES_KEYS = {"t_s", "steering_wheel_deg", "speed_kmh", "mu", "duration", "coast_from", "name"}
 
 
+def _series_numbers(key: str, value: object, scalar_ok: bool) -> np.ndarray:
+    """``value`` of time-series key ``key`` as a float array (0-d for a scalar); ``ValueError``
+    naming the key and the value unless it is a real number (``scalar_ok``) or a 1-D sequence
+    of them (strings, booleans, None, empty, nested or ragged lists are refused)."""
+    what = "a number or a 1-D array of numbers" if scalar_ok else "a 1-D array of numbers"
+    arr = None
+    if not isinstance(value, str | bytes) and value is not None:
+        try:
+            arr = np.asarray(value)
+        except (TypeError, ValueError):
+            arr = None
+    if arr is None or arr.dtype.kind not in "iuf" or arr.ndim > 1 or (arr.ndim == 0 and not scalar_ok) or arr.size == 0:
+        raise ValueError(f"scenario: {key}={value!r} must be {what}")
+    return arr.astype(float)
+
+
 def maneuver_from_series(spec: Mapping[str, Any]) -> M.Maneuver:
     """Maneuver from user time series: ``t_s`` with ``steering_wheel_deg`` (arrays), ``speed_kmh``
     and ``mu`` (scalars or arrays on the same ``t_s``), optional ``duration`` [s],
-    ``coast_from`` [s] (throttle released) and ``name``."""
+    ``coast_from`` [s] (throttle released) and ``name``. Every value is a real number or an
+    array of them (a string such as ``speed_kmh='80'`` is refused, naming the key)."""
+    if not isinstance(spec, Mapping):
+        raise ValueError(f"scenario={spec!r} must be a mapping of time series")
     unknown = sorted(set(spec) - _SERIES_KEYS)
     if unknown:
         raise ValueError(f"scenario: unknown key(s) {unknown}; valid: {sorted(_SERIES_KEYS)}")
     if "t_s" not in spec or "steering_wheel_deg" not in spec:
         raise ValueError("scenario: a time-series scenario needs t_s and steering_wheel_deg")
-    t = np.asarray(spec["t_s"], dtype=float)
-    steering = M.table_steer(t, np.asarray(spec["steering_wheel_deg"], dtype=float))
-    sp = spec.get("speed_kmh", 80.0)
-    coast = float(spec.get("coast_from", M.NO_JUMP))
-    if np.ndim(sp):
-        speed = M.SpeedProfile.from_series(t, np.asarray(sp, dtype=float))
+    t = _series_numbers("t_s", spec["t_s"], scalar_ok=False)
+    steering = M.table_steer(t, _series_numbers("steering_wheel_deg", spec["steering_wheel_deg"], scalar_ok=False))
+    sp = _series_numbers("speed_kmh", spec.get("speed_kmh", 80.0), scalar_ok=True)
+    coast = M.NO_JUMP
+    if "coast_from" in spec:
+        if not is_real(spec["coast_from"]):
+            raise ValueError(f"scenario: coast_from={spec['coast_from']!r} must be a number")
+        coast = float(spec["coast_from"])
+    if sp.ndim:
+        speed = M.SpeedProfile.from_series(t, sp)
         speed = M.SpeedProfile(speed.speed, table=speed.table, table_dt=speed.table_dt, coast_from=coast)
     else:
         speed = M.SpeedProfile.from_kmh(float(sp), coast_from=coast)
-    mu = spec.get("mu", 1.0)
-    friction = (
-        M.FrictionProfile.from_series(t, np.asarray(mu, dtype=float))
-        if np.ndim(mu) else M.FrictionProfile(float(mu))
-    )
-    duration = float(spec.get("duration", float(t[-1])))
+    mu = _series_numbers("mu", spec.get("mu", 1.0), scalar_ok=True)
+    friction = M.FrictionProfile.from_series(t, mu) if mu.ndim else M.FrictionProfile(float(mu))
+    duration = float(t[-1])
+    if "duration" in spec:
+        if not is_real(spec["duration"]):
+            raise ValueError(f"scenario: duration={spec['duration']!r} must be a number")
+        duration = float(spec["duration"])
     return M.Maneuver(steering, speed, friction, duration, name=str(spec.get("name", "time_series")))
 
 
