@@ -300,7 +300,7 @@ def test_fuzz_checks_do_flag_what_they_look_for() -> None:
     """The fuzz's checks are not vacuous: a reward off its terms' sum by more than 1e-12
     relative is counted (per sub-env, in the rows asked about), one within it is not; refusal
     messages group without their numbers and names."""
-    from agents.fuzz import _reward_mismatch, refusal_kind
+    from agents.tools.fuzz import _reward_mismatch, refusal_kind
 
     terms = {"a": np.array([1.0, 2.0, 3.0]), "_a": np.ones(3, bool), "b": np.array([0.5, -1.0, 0.0])}
     rows = np.ones(3, dtype=bool)

@@ -92,7 +92,7 @@ def test_seeds_are_a_count_or_a_range() -> None:
         (["benchmark", "--vehicle", "nope.yaml", "--no-shipped", "--out", "runs/test-cli"], "nope.yaml"),
         (["ship", "--run", "no_such_run", "--name", "x", "--out", "runs/test-cli"], "no_such_run"),
         (["tune-analytic", "--amend", "yaw_deadband=0.01"], "name it with --record"),
-        (["headroom", "--init-std", "0"], "--init-std=0.0 is out of range"),
+        (["headroom", "--vehicle", "nope.yaml", "--quick", "--out", "runs/test-cli"], "nope.yaml"),
         (["rllib"], "give --config CONFIG or --resume RUN_DIR"),
         (["rllib-policy"], "give --checkpoint CKPT --out FILE.pt"),
     ],
