@@ -484,3 +484,39 @@ def test_yaw_moment_observation_is_the_actuator_output() -> None:
         assert np.all(np.abs(info["yaw_moment_actuator"]) <= lim)
         beyond += int(np.count_nonzero(np.abs(info["yaw_moment"]) > 5.0 * lim))
     assert beyond > 0  # the body moment M_D does leave the actuator's range here
+
+
+def test_the_parallel_step_gives_the_same_trajectories_with_one_or_two_threads() -> None:
+    """From PARALLEL_MIN_ENVS sub-envs on, the vector env steps on numba's threads in blocks of
+    rows: observations, rewards, infos and autoresets are bit for bit those of one thread
+    (and of the serial kernel below the threshold, sub-env by sub-env)."""
+    import numba
+
+    from fourws_gym.task.core import PARALLEL_MIN_ENVS
+
+    n = PARALLEL_MIN_ENVS + 37  # not a multiple of the block size
+    rng = np.random.default_rng(4)
+    actions = rng.uniform(-1.2, 1.2, (700, n, 3)).astype(np.float32)
+
+    def run(threads: int, num_envs: int) -> list[np.ndarray]:
+        before = numba.get_num_threads()
+        numba.set_num_threads(threads)
+        try:
+            env = FourWSVectorEnv(num_envs, scenario="random", actuators="front_rear_yaw")
+            obs, _ = env.reset(seed=9)
+            rows = [obs]
+            for a in actions[:, :num_envs]:
+                obs, rew, term, trunc, info = env.step(a)
+                rows += [obs, rew, term, trunc, info["beta"], info["envelope_margin"]]
+            env.close()
+            return rows
+        finally:
+            numba.set_num_threads(before)
+
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("numba has one thread here")
+    one, two = run(1, n), run(2, n)
+    assert all(np.array_equal(a, b) for a, b in zip(one, two))
+    assert any(r.dtype == np.bool_ and r.any() for r in one)  # episodes ended and restarted
+    small = run(2, 40)  # the serial kernel, the first 40 sub-envs (seeded 9 + i, as above)
+    assert all(np.array_equal(a[:40], b) for a, b in zip(one, small))

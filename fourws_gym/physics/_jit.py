@@ -57,7 +57,7 @@ def _drop_stale_caches() -> None:
 _drop_stale_caches()
 
 
-def jit(fn: F | None = None, *, inline: str = "never") -> Any:
-    """``numba.njit(cache=True, fastmath=FASTMATH, inline=inline)``."""
-    deco = njit(cache=True, fastmath=FASTMATH, inline=inline)  # type: ignore[call-overload]
+def jit(fn: F | None = None, *, inline: str = "never", parallel: bool = False) -> Any:
+    """``numba.njit(cache=True, fastmath=FASTMATH, inline=inline, parallel=parallel)``."""
+    deco = njit(cache=True, fastmath=FASTMATH, inline=inline, parallel=parallel)  # type: ignore[call-overload]
     return deco if fn is None else deco(fn)

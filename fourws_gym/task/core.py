@@ -12,6 +12,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import numba
 import numpy as np
 
 from fourws_gym import instrumented as V
@@ -26,7 +27,12 @@ from fourws_gym.spec import ACTUATOR_MODES, MU_OBSERVATION_MODES
 from fourws_gym.task import kernel as K
 from fourws_gym.task.reward import RewardFunction, RewardWeights, StabilityReward, as_reward
 
-__all__ = ["FrictionEstimator", "TaskCore"]
+__all__ = ["PARALLEL_MIN_ENVS", "FrictionEstimator", "TaskCore"]
+
+# From this many sub-envs on, a step runs on numba's threads (``numba.set_num_threads`` or
+# ``NUMBA_NUM_THREADS`` choose how many; the results do not depend on it); below it, the
+# threads' start-up costs more than they save.
+PARALLEL_MIN_ENVS = 256
 
 
 @dataclass(frozen=True)
@@ -287,7 +293,9 @@ class TaskCore:
         prev = None if builtin else self.aux[:, K.X_PREV_A : K.X_PREV_A + 3].copy()
         self.info = np.empty((self.num_envs, K.NINFO))
         self.rew = np.zeros((self.num_envs, len(self.reward_names))) if not builtin else np.empty_like(self.rew)
-        finite = K.env_step(
+        parallel = self.num_envs >= PARALLEL_MIN_ENVS and numba.get_num_threads() > 1
+        kernel = K.env_step_parallel if parallel else K.env_step
+        finite = kernel(
             self.cmd, autoreset, self.key, self.episode, self.step_count, self.scen, self.tab,
             self.template, self.p, self.pb, self.pn, self.cfg, self.cu, self.vc, self.rw, self.x, self.act,
             self.xh, self.P, self.ecu, self.aux, self.out, self.env, self.obs, self.info, self.rew,

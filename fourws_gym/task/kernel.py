@@ -16,6 +16,7 @@ The single env calls the kernel with N = 1, the vector env with N = num_envs: on
 from __future__ import annotations
 
 import numpy as np
+from numba import prange
 
 from fourws_gym import instrumented as V
 from fourws_gym import maneuvers as M
@@ -216,7 +217,8 @@ def env_reset(
 
 
 @jit
-def env_step(
+def env_step_rows(
+    lo: int, hi: int,
     action: np.ndarray, autoreset: np.ndarray, key: np.ndarray, episode: np.ndarray,
     step: np.ndarray, scen: np.ndarray, tab: np.ndarray, template: np.ndarray, p: np.ndarray,
     pb: np.ndarray, pn: np.ndarray, cfg: np.ndarray, cu: np.ndarray, vc: np.ndarray, rw: np.ndarray,
@@ -224,24 +226,24 @@ def env_step(
     aux: np.ndarray, out: np.ndarray, env: np.ndarray, obs: np.ndarray, info: np.ndarray,
     rew_terms: np.ndarray, reward: np.ndarray, terminated: np.ndarray, truncated: np.ndarray,
 ) -> bool:
-    """Advance every env by one control step (envs flagged ``autoreset`` reset instead: the
-    NEXT_STEP autoreset of the vector env).
+    """Advance the envs ``lo <= i < hi`` by one control step (envs flagged ``autoreset`` reset
+    instead: the NEXT_STEP autoreset of the vector env). Each row depends on its own arrays
+    only, so any partition of the rows gives the same results (:func:`env_step_parallel`).
 
     ``action`` is (N, 3): (front overlay, rear steer, yaw moment), zero for the actuators the
     agent does not command; it is clipped to [-1, 1] in place (the documented behaviour for
     out-of-range actions). The reward and its terms are computed here for the built-in
     reward (``cfg[C_BUILTIN_REWARD]``), else left at zero for Python.
 
-    :return: whether every observation and reward is finite
+    :return: whether every observation and reward of these rows is finite
     """
-    n = action.shape[0]
     unow, A, Pp, T, qd, rd = V.instrumented_scratch(vc)
     cmd = np.empty(3)
     one = np.ones(1, dtype=np.bool_)
     n_used = cfg[C_USE_OV] + cfg[C_USE_REAR] + cfg[C_USE_MZ]
     builtin = cfg[C_BUILTIN_REWARD] > 0.5
     finite = True
-    for i in range(n):
+    for i in range(lo, hi):
         if autoreset[i]:
             episode[i] += 1
             env_reset(
@@ -285,3 +287,46 @@ def env_step(
         if not np.isfinite(acc):
             finite = False
     return finite
+
+
+BLOCK = 64  # rows per task of the parallel step
+
+
+@jit
+def env_step(
+    action: np.ndarray, autoreset: np.ndarray, key: np.ndarray, episode: np.ndarray,
+    step: np.ndarray, scen: np.ndarray, tab: np.ndarray, template: np.ndarray, p: np.ndarray,
+    pb: np.ndarray, pn: np.ndarray, cfg: np.ndarray, cu: np.ndarray, vc: np.ndarray, rw: np.ndarray,
+    x: np.ndarray, act: np.ndarray, xh: np.ndarray, P: np.ndarray, ecu: np.ndarray,
+    aux: np.ndarray, out: np.ndarray, env: np.ndarray, obs: np.ndarray, info: np.ndarray,
+    rew_terms: np.ndarray, reward: np.ndarray, terminated: np.ndarray, truncated: np.ndarray,
+) -> bool:
+    """:func:`env_step_rows` over every env, on the calling thread."""
+    return env_step_rows(
+        0, action.shape[0], action, autoreset, key, episode, step, scen, tab, template, p, pb, pn, cfg, cu, vc,
+        rw, x, act, xh, P, ecu, aux, out, env, obs, info, rew_terms, reward, terminated, truncated,
+    )
+
+
+@jit(parallel=True)
+def env_step_parallel(
+    action: np.ndarray, autoreset: np.ndarray, key: np.ndarray, episode: np.ndarray,
+    step: np.ndarray, scen: np.ndarray, tab: np.ndarray, template: np.ndarray, p: np.ndarray,
+    pb: np.ndarray, pn: np.ndarray, cfg: np.ndarray, cu: np.ndarray, vc: np.ndarray, rw: np.ndarray,
+    x: np.ndarray, act: np.ndarray, xh: np.ndarray, P: np.ndarray, ecu: np.ndarray,
+    aux: np.ndarray, out: np.ndarray, env: np.ndarray, obs: np.ndarray, info: np.ndarray,
+    rew_terms: np.ndarray, reward: np.ndarray, terminated: np.ndarray, truncated: np.ndarray,
+) -> bool:
+    """:func:`env_step_rows` over every env in blocks of :data:`BLOCK` rows on numba's
+    threads: the same results as :func:`env_step` whatever the number of threads (every row
+    is computed by the same code from its own arrays)."""
+    n = action.shape[0]
+    nb = (n + BLOCK - 1) // BLOCK
+    ok = np.ones(nb, dtype=np.bool_)
+    for b in prange(nb):
+        ok[b] = env_step_rows(
+            b * BLOCK, min(n, (b + 1) * BLOCK), action, autoreset, key, episode, step, scen, tab, template, p,
+            pb, pn, cfg, cu, vc, rw, x, act, xh, P, ecu, aux, out, env, obs, info, rew_terms, reward, terminated,
+            truncated,
+        )
+    return bool(ok.all())
