@@ -5,6 +5,10 @@ knowledge of the *nominal* vehicle (geometry, stiffness, actuator limits), and w
 single observation (16,) or a batch (N, 16) from the vector env ((17,) with the env's
 ``observe_innovation=True``: the controllers read the first 16 by name).
 
+``predict`` runs the compiled kernel of :mod:`fourws_gym.controllers.kernel` (one loop over the
+batch); ``predict_reference`` runs the numpy implementation below, the law as written (the
+kernel repeats its operations; the tests hold the two to 1e-12).
+
 * :class:`PassiveFWS` - the conventional car: every actuator at zero.
 * :class:`DualSpeedFeedforward` - zero-sideslip feedforward with the dual-critical-speed mode
   switching of seed 000 §5 (counter-phase rear steer below a low critical speed, in-phase
@@ -25,11 +29,18 @@ from typing import Any
 import numpy as np
 
 from fourws_gym.config import build, check_choice, check_range
+from fourws_gym.controllers import kernel as K
 from fourws_gym.params import VehicleParams, load_vehicle
 from fourws_gym.physics import layout as L
 from fourws_gym.physics.common import GRAVITY, alpha_sat_array, axle_loads_array, lateral_capacity_array
 from fourws_gym.physics.tires import brush_slip_for_force, unitire_slip_for_force
-from fourws_gym.spec import ACTUATOR_MODES, action_limits, decode_observation
+from fourws_gym.spec import (
+    ACTUATOR_MODES,
+    FOURWS_OBS,
+    FOURWS_OBS_INNOVATION,
+    action_limits,
+    decode_observation,
+)
 
 __all__ = [
     "AnalyticFourWS",
@@ -53,8 +64,14 @@ def _env_parts(env: Any) -> tuple[VehicleParams, str]:
     return core.vehicle, core.actuators
 
 
+_OBS_WIDTHS = (len(FOURWS_OBS), len(FOURWS_OBS_INNOVATION))
+_KERNEL_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
+
+
 class _ObsController:
-    """Shared plumbing: decode the observation, encode the action."""
+    """Shared plumbing: decode the observation, encode the action; the compiled kernel's row."""
+
+    _kind = K.KIND_PASSIVE
 
     def __init__(self, vehicle: str | VehicleParams = "sedan", actuators: str = "front_rear") -> None:
         check_choice("actuators", actuators, ACTUATOR_MODES)
@@ -62,6 +79,26 @@ class _ObsController:
         self.actuators = actuators
         self.action_index = np.array(ACTUATOR_MODES[actuators], dtype=np.intp)
         self._limits = action_limits(self.vehicle)
+        self._row_key: tuple[Any, ...] | None = None
+        self._row = np.zeros(0)
+        if self._kind == K.KIND_PASSIVE:  # the others pack theirs once their own fields are set
+            self._kernel_row()
+
+    def _kernel_inputs(self) -> dict[str, Any]:
+        """What the numpy law reads from ``self`` beyond the vehicle and the actuator mode."""
+        return {}
+
+    def _kernel_row(self) -> np.ndarray:
+        """The kernel's parameter row (:func:`~fourws_gym.controllers.kernel.controller_row`),
+        packed from the attributes the numpy law reads; packed again should one be replaced."""
+        extra = self._kernel_inputs()
+        key = (self.vehicle, self.action_index, self._limits, *extra.values())
+        if self._row_key is None or len(key) != len(self._row_key) or any(
+            x is not y for x, y in zip(key, self._row_key)
+        ):
+            self._row = K.controller_row(self.vehicle, self.action_index, self._limits, self._kind, **extra)
+            self._row_key = key
+        return self._row
 
     @classmethod
     def from_env(cls, env: Any, **kwargs: Any) -> Any:
@@ -83,12 +120,40 @@ class _ObsController:
             "r_m": o["yaw_rate_measured"],
         }
 
-    def _encode(self, cmd: np.ndarray) -> np.ndarray:
-        """(..., 3) commands in SI (overlay, rear, yaw moment) -> action in [-1, 1]."""
+    def _encode64(self, cmd: np.ndarray) -> np.ndarray:
+        """(..., 3) commands in SI (overlay, rear, yaw moment) -> action in [-1, 1], float64."""
         lim = np.where(self._limits > 0, self._limits, 1.0)
         a = np.clip(cmd / lim, -1.0, 1.0)
         a = np.where(self._limits > 0, a, 0.0)
-        return a[..., self.action_index].astype(np.float32)
+        return a[..., self.action_index]
+
+    def _encode(self, cmd: np.ndarray) -> np.ndarray:
+        """(..., 3) commands in SI (overlay, rear, yaw moment) -> action in [-1, 1], float32."""
+        return self._encode64(cmd).astype(np.float32)
+
+    def action_values(self, observation: np.ndarray, backend: str = "kernel") -> np.ndarray:
+        """The actions as float64, before ``predict``'s float32 cast (for comparisons).
+
+        :param observation: one observation (16,) or (17,), or a batch (..., 16) or (..., 17)
+        :param backend: ``"kernel"`` (the compiled kernel, what ``predict`` runs) or ``"numpy"``
+            (the numpy implementation, what ``predict_reference`` runs)
+        :return: shape ``observation.shape[:-1] + (n_act,)``
+        """
+        if backend == "numpy":
+            return self._encode64(self._commands(self._decode(observation)))
+        check_choice("backend", backend, ("kernel", "numpy"))
+        o = np.asarray(observation)
+        if o.dtype not in _KERNEL_DTYPES:
+            o = np.asarray(o, dtype=np.float64)
+        if o.ndim == 0 or o.shape[-1] not in _OBS_WIDTHS:
+            decode_observation(o, self.vehicle)  # raises its ValueError on the shape
+        batch = o.reshape(-1, o.shape[-1])
+        if not batch.flags.c_contiguous:
+            batch = np.ascontiguousarray(batch)
+        out = np.empty((batch.shape[0], len(self.action_index)))
+        if K.controller_actions(batch, self._kernel_row(), out):
+            decode_observation(o, self.vehicle)  # raises its ValueError on NaN or inf
+        return out.reshape(o.shape[:-1] + out.shape[1:])
 
     def predict(
         self,
@@ -97,9 +162,12 @@ class _ObsController:
         episode_start: np.ndarray | None = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
-        """SB3 interface: action for one observation (16,) or a batch (N, 16)."""
-        d = self._decode(observation)
-        return self._encode(self._commands(d)), state
+        """SB3 interface: action for one observation (16,) or a batch (N, 16) (compiled kernel)."""
+        return self.action_values(observation).astype(np.float32), state
+
+    def predict_reference(self, observation: np.ndarray) -> np.ndarray:
+        """:meth:`predict`'s action from the numpy implementation (the law as written)."""
+        return self._encode(self._commands(self._decode(observation)))
 
     def _commands(self, d: dict[str, np.ndarray]) -> np.ndarray:
         raise NotImplementedError
@@ -176,12 +244,18 @@ class DualSpeedFeedforward(_ObsController):
     :param threshold: |k| at the critical speeds
     """
 
+    _kind = K.KIND_FEEDFORWARD
+
     def __init__(
         self, vehicle: str | VehicleParams = "sedan", actuators: str = "front_rear",
         threshold: float = 0.05,
     ) -> None:
         super().__init__(vehicle, actuators)
         self.v_low, self.v_high = critical_speeds(self.vehicle, threshold)
+        self._kernel_row()
+
+    def _kernel_inputs(self) -> dict[str, Any]:
+        return {"v_low": self.v_low, "v_high": self.v_high}
 
     def _commands(self, d: dict[str, np.ndarray]) -> np.ndarray:
         v = d["vx"]
@@ -375,12 +449,17 @@ class AnalyticFourWS(DualSpeedFeedforward):
     :param gains: controller gains
     """
 
+    _kind = K.KIND_ANALYTIC
+
     def __init__(
         self, vehicle: str | VehicleParams = "sedan", actuators: str = "front_rear",
         gains: AnalyticGains | None = None,
     ) -> None:
         self.gains = gains or AnalyticGains()
         super().__init__(vehicle, actuators, self.gains.threshold)
+
+    def _kernel_inputs(self) -> dict[str, Any]:
+        return {"v_low": self.v_low, "v_high": self.v_high, "gains": self.gains}
 
     def _saturation_angles(
         self, mu: np.ndarray, ax: np.ndarray

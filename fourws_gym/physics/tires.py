@@ -38,6 +38,7 @@ __all__ = [
     "brush_lateral_force_derivative",
     "brush_saturation_angle",
     "brush_slip_for_force",
+    "brush_slip_for_force_scalar",
     "friction_reduction",
     "linear_lateral_force",
     "unitire_forces",
@@ -180,6 +181,20 @@ def unitire_slip_scalar(fx: float, fz: float, mu: float, kx: float, e: float) ->
             break
     s = phi * fmax / kx
     return -s if fx > 0.0 else s
+
+
+@jit(inline="always")
+def brush_slip_for_force_scalar(fy: float, capacity: float, c: float) -> float:
+    """The slip angle [rad] at which a brush tire (or axle) of lateral capacity ``capacity``
+    = mu F_z kappa [N] and cornering stiffness ``c`` [N/rad] gives the lateral force ``fy``
+    [N]: the scalar kernel of :func:`brush_slip_for_force` (the same operations in the same
+    order), -sign(F_y) arctan(z_s (1 - (1 - min(|F_y| / D, 1))^(1/3))), z_s = 3 D / C,
+    D = max(capacity, 1e-9)."""
+    d = max(capacity, 1.0e-9)
+    zs = 3.0 * d / c
+    q = min(abs(fy) / d, 1.0)
+    sign = 1.0 if fy > 0.0 else (-1.0 if fy < 0.0 else 0.0)
+    return -sign * np.arctan(zs * (1.0 - np.cbrt(1.0 - q)))
 
 
 # --------------------------------------------------------------------------------------
