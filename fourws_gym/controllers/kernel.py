@@ -3,10 +3,13 @@
 :func:`controller_actions` computes, for every row of a batch of FourWS-v0 observations, the
 action of :class:`~fourws_gym.controllers.PassiveFWS`,
 :class:`~fourws_gym.controllers.DualSpeedFeedforward` or
-:class:`~fourws_gym.controllers.AnalyticFourWS` (the same law as their numpy implementation,
-``predict_reference``, operation for operation) in one loop of scalar math, writing the actions
-(float64, before the float32 cast of ``predict``) into an output array. The controller's
-parameters travel as one float64 row (:func:`controller_row`, built once per controller):
+:class:`~fourws_gym.controllers.AnalyticFourWS` in one loop of scalar math, writing the actions
+(float64, before the float32 cast of ``predict``) into an output array. It is their numpy
+implementation (``predict_reference``) operation for operation, compiled strict (no fast-math
+flags), so it gives numpy's bits except where the numpy law itself runs numba's fast-math array
+code (see the note above :func:`_friction_reduction_fm`): there it agrees to a few ulps. The
+controller's parameters travel as one float64 row (:func:`controller_row`, built once per
+controller):
 
 * ``[0, NP)``: the nominal vehicle's row, :meth:`~fourws_gym.params.VehicleParams.to_array`
   (layout in :mod:`fourws_gym.physics.layout`: geometry, mass, inertia, stiffnesses, CoG height,
@@ -32,7 +35,7 @@ import numpy as np
 
 from fourws_gym.physics import layout as L
 from fourws_gym.physics._jit import jit
-from fourws_gym.physics.common import GRAVITY, alpha_sat_axle, axle_loads, lateral_capacity
+from fourws_gym.physics.common import GRAVITY, alpha_sat_axle, axle_loads, friction_reduction
 from fourws_gym.physics.tires import brush_slip_for_force_scalar, unitire_slip_scalar
 from fourws_gym.spec import FOURWS_OBS
 
@@ -58,7 +61,7 @@ C_ACT = L.NP + 2  # C_ACT + j: the actuator (layout A_*) of action column j (3 s
 C_LIM = L.NP + 5  # C_LIM + k: limit of actuator k, the SI value of action 1.0 (0: none) (3 slots)
 C_HAS_OVERLAY = L.NP + 8  # 1.0: the overlay is commanded and has a limit (the analytic law's front part)
 C_HAS_MZ = L.NP + 9  # 1.0: the yaw moment is commanded and has a limit (step 6)
-C_VLOW = L.NP + 10  # low critical speed v_low [m/s]
+C_VLOW = L.NP + 10  # low critical speed v_low [m/s] (a record: the kernel reads v_0 and the two spans)
 C_VHIGH = L.NP + 11  # high critical speed v_high [m/s] (inf: no in-phase mode)
 C_V0 = L.NP + 12  # the mode weight's midpoint v_0 [m/s]
 C_DBELOW = L.NP + 13  # max(v_0 - v_low, 1e-6) [m/s]
@@ -151,6 +154,25 @@ def controller_row(
     return p
 
 
+# The kernel is compiled strict (no fast-math flags), so that its arithmetic is numpy's,
+# operation for operation. One piece of the numpy law runs through numba's fast-math array code
+# instead: lateral_capacity_array calls the jitted friction_reduction on arrays, whose
+# 1 - q^2 is contracted into one fused multiply-add. It matters: the brush inverse is
+# ill-conditioned where the demanded force reaches the capacity (d/dq (1 - q)^(1/3) is unbounded
+# as q -> 1), and there one ulp of the capacity moves the feedforward by up to ~1e-6 rad. So the
+# kernel calls friction_reduction as a separately compiled function with the project's flags,
+# which gives the array code's bits. (The saturation angles and the UniTire inverse also come
+# from fast-math array code in the numpy law; they are well-conditioned, and the strict inlined
+# helpers agree with them to a few ulps.)
+
+
+@jit
+def _friction_reduction_fm(fx: float, fz: float, mu: float) -> float:
+    """:func:`~fourws_gym.physics.common.friction_reduction` with the project's fast-math flags,
+    as ``lateral_capacity_array`` computes it."""
+    return friction_reduction(fx, fz, mu)
+
+
 @jit(inline="always")
 def _clip(x: float, lo: float, hi: float) -> float:
     """np.clip of a scalar: min(max(x, lo), hi)."""
@@ -158,11 +180,18 @@ def _clip(x: float, lo: float, hi: float) -> float:
 
 
 @jit(inline="always")
-def _mode_weight(v: float, p: np.ndarray) -> float:
-    """baselines.mode_weight at speed ``v`` [m/s] (1 counter-phase / in-phase, 0 at v_0)."""
-    below = _clip((p[C_V0] - v) / p[C_DBELOW], 0.0, 1.0)
-    above = _clip((v - p[C_V0]) / p[C_DABOVE], 0.0, 1.0) if math.isfinite(p[C_VHIGH]) else 0.0
+def _mode_weight(v: float, v0: float, d_below: float, d_above: float, in_phase: bool) -> float:
+    """baselines.mode_weight at speed ``v`` [m/s] (1 counter-phase / in-phase, 0 at v_0), with
+    the constants of :func:`controller_row` (``in_phase``: v_high is finite)."""
+    below = _clip((v0 - v) / d_below, 0.0, 1.0)
+    above = _clip((v - v0) / d_above, 0.0, 1.0) if in_phase else 0.0
     s = max(below, above)
+    # outside the fade (most rows) without the cosine: cos(0) = 1 and cos(pi) rounds to -1
+    # exactly, so these are the formula's own values
+    if s >= 1.0:
+        return 1.0
+    if s <= 0.0:
+        return 0.0
     return 0.5 - 0.5 * np.cos(np.pi * s)
 
 
@@ -182,7 +211,7 @@ def _encode(cmd: float, lim: float) -> float:
     return 0.0
 
 
-@jit
+@jit(strict=True)
 def controller_actions(obs: np.ndarray, p: np.ndarray, out: np.ndarray) -> int:
     """Actions of the controller in row ``p`` for every observation row, written into ``out``.
 
@@ -192,16 +221,26 @@ def controller_actions(obs: np.ndarray, p: np.ndarray, out: np.ndarray) -> int:
     :return: the number of rows with a NaN or inf (their actions are not computed: the caller
         raises)
     """
+    # every parameter in a local: the stores into ``out`` could alias ``p`` for the compiler
     n, width = obs.shape
     kind = int(p[C_KIND])
     n_act = int(p[C_NACT])
-    m, a, b, h = p[L.P_M], p[L.P_A], p[L.P_B], p[L.P_H]
-    cf, cr = p[L.P_CF], p[L.P_CR]
+    act0, act1, act2 = int(p[C_ACT]), int(p[C_ACT + 1]), int(p[C_ACT + 2])
+    lim0, lim1, lim2 = p[C_LIM + L.A_OVERLAY], p[C_LIM + L.A_REAR], p[C_LIM + L.A_MZ]
+    m, iz, a, b, h = p[L.P_M], p[L.P_IZ], p[L.P_A], p[L.P_B], p[L.P_H]
+    cf, cr, e_tire = p[L.P_CF], p[L.P_CR], p[L.P_E]
     ll = a + b  # VehicleParams.wheelbase
+    drive_split, brake_split, v_min = p[L.P_SPLIT], p[L.P_BSPLIT], p[L.P_VMIN]
     unitire = int(p[L.P_TIRE]) == L.TIRE_UNITIRE
     has_overlay = p[C_HAS_OVERLAY] > 0.0
     has_mz = p[C_HAS_MZ] > 0.0
-    k_ff = p[G_FF_NONLINEAR]
+    v0, d_below, d_above, in_phase = p[C_V0], p[C_DBELOW], p[C_DABOVE], math.isfinite(p[C_VHIGH])
+    gate_den = p[C_GATE_DEN]
+    k_yaw, k_beta_rate, k_beta = p[G_K_YAW], p[G_K_BETA_RATE], p[G_K_BETA]
+    k_r = p[G_K_YAW_REAR_4WS] if has_overlay else p[G_K_YAW_REAR]
+    front_margin, rear_margin, rel = p[G_FRONT_MARGIN], p[G_REAR_MARGIN], p[G_REAR_RELEASE]
+    yaw_margin, ay_slack, k_ff = p[G_YAW_MARGIN], p[G_AY_SLACK], p[G_FF_NONLINEAR]
+    bw, front_gate, yaw_deadband = p[G_MZ_BANDWIDTH], p[G_FRONT_GATE], p[G_YAW_DEADBAND]
     bad = 0
     for i in range(n):
         finite = True
@@ -216,9 +255,9 @@ def controller_actions(obs: np.ndarray, p: np.ndarray, out: np.ndarray) -> int:
         c_mz = 0.0
         if kind != KIND_PASSIVE:
             # decode (baselines._ObsController._decode)
-            v = max(float(obs[i, I_VX]) * S_VX, p[L.P_VMIN])
+            v = max(float(obs[i, I_VX]) * S_VX, v_min)
             dfd = float(obs[i, I_DFD]) * S_DFD
-            w = _mode_weight(v, p)
+            w = _mode_weight(v, v0, d_below, d_above, in_phase)
             if kind == KIND_FEEDFORWARD:
                 zs = (-b + a * m * v * v / (cr * ll)) / (a + b * m * v * v / (cf * ll))
                 c_rear = zs * w * dfd
@@ -231,14 +270,12 @@ def controller_actions(obs: np.ndarray, p: np.ndarray, out: np.ndarray) -> int:
                 ay_m = float(obs[i, I_AY]) * S_AY
                 r_m = float(obs[i, I_RM]) * S_RM
                 # 1. yaw target
-                r_cap = min(
-                    p[G_YAW_MARGIN] * mu * GRAVITY / v, (abs(ay_m) + p[G_AY_SLACK] * mu * GRAVITY) / v
-                )
+                r_cap = min(yaw_margin * mu * GRAVITY / v, (abs(ay_m) + ay_slack * mu * GRAVITY) / v)
                 r_des = _clip(r_ref, -r_cap, r_cap)
                 beta_rate = ay_m / v - r_m
                 # saturation angles at the measured a_x (_saturation_angles)
                 fzf, fzr = axle_loads(m, a, b, h, ax)
-                split = p[L.P_SPLIT] if ax >= 0 else p[L.P_BSPLIT]
+                split = drive_split if ax >= 0 else brake_split
                 fx = m * ax
                 afs = alpha_sat_axle(fzf, split * fx, mu, cf)
                 ars = alpha_sat_axle(fzr, (1.0 - split) * fx, mu, cr)
@@ -248,11 +285,11 @@ def controller_actions(obs: np.ndarray, p: np.ndarray, out: np.ndarray) -> int:
                 ff_f = -fyf / cf
                 ff_r = -fyr / cr
                 if k_ff > 0.0:
-                    capf = lateral_capacity(fzf, split * m * ax, mu)
-                    capr = lateral_capacity(fzr, (1.0 - split) * m * ax, mu)
+                    capf = mu * fzf * _friction_reduction_fm(split * m * ax, fzf, mu)
+                    capr = mu * fzr * _friction_reduction_fm((1.0 - split) * m * ax, fzr, mu)
                     if unitire:
-                        nl_f = np.arctan(unitire_slip_scalar(fyf, capf / mu, mu, cf, p[L.P_E]))
-                        nl_r = np.arctan(unitire_slip_scalar(fyr, capr / mu, mu, cr, p[L.P_E]))
+                        nl_f = np.arctan(unitire_slip_scalar(fyf, capf / mu, mu, cf, e_tire))
+                        nl_r = np.arctan(unitire_slip_scalar(fyr, capr / mu, mu, cr, e_tire))
                     else:
                         nl_f = brush_slip_for_force_scalar(fyf, capf, cf)
                         nl_r = brush_slip_for_force_scalar(fyr, capr, cr)
@@ -261,32 +298,34 @@ def controller_actions(obs: np.ndarray, p: np.ndarray, out: np.ndarray) -> int:
                 # rear_command: 2 (rear part), 3 (rear yaw feedback), 4 and 5 (rear limit)
                 c_front = beta + a * r / v
                 c_rr = beta - b * r / v
-                gate = _clip((abs(c_front - dfd) / afs - p[G_FRONT_GATE]) / p[C_GATE_DEN], 0.0, 1.0)
+                gate = _clip((abs(c_front - dfd) / afs - front_gate) / gate_den, 0.0, 1.0)
                 dr_star = -b * r_des / v - ff_r
                 if dr_star * r_des < 0.0:
                     dr_star = dr_star * (1.0 - gate)
-                e_r = _deadband(r_des - r, p[G_YAW_DEADBAND])
-                k_r = p[G_K_YAW_REAR_4WS] if has_overlay else p[G_K_YAW_REAR]
+                e_r = _deadband(r_des - r, yaw_deadband)
                 dr = w * dr_star - k_r * e_r
-                dr = dr - p[G_K_BETA_RATE] * beta_rate - p[G_K_BETA] * beta
-                lo_s = c_rr - p[G_REAR_MARGIN] * ars
-                hi_s = c_rr + p[G_REAR_MARGIN] * ars
-                rel = p[G_REAR_RELEASE]
+                dr = dr - k_beta_rate * beta_rate - k_beta * beta
+                lo_s = c_rr - rear_margin * ars
+                hi_s = c_rr + rear_margin * ars
                 lo = rel * lo_s + (1.0 - rel) * min(lo_s, 0.0)
                 hi = rel * hi_s + (1.0 - rel) * max(hi_s, 0.0)
                 c_rear = _clip(dr, lo, hi)
                 # 2. (front part), 3. yaw feedback on the overlay, 5. the front limit
                 if has_overlay:
                     df_star = a * r_des / v - ff_f
-                    df = dfd + w * (df_star - dfd) + p[G_K_YAW] * e_r
-                    df = _clip(df, c_front - p[G_FRONT_MARGIN] * afs, c_front + p[G_FRONT_MARGIN] * afs)
+                    df = dfd + w * (df_star - dfd) + k_yaw * e_r
+                    df = _clip(df, c_front - front_margin * afs, c_front + front_margin * afs)
                     c_overlay = df - dfd
                 # 6. yaw moment
                 if has_mz:
-                    bw = p[G_MZ_BANDWIDTH]
-                    c_mz = p[L.P_IZ] * (gate * bw * e_r - bw * 0.5 * beta_rate)
+                    c_mz = iz * (gate * bw * e_r - bw * 0.5 * beta_rate)
+        # encode (baselines._ObsController._encode64): each column its actuator's command
         for j in range(n_act):
-            k = int(p[C_ACT + j])
-            cmd = c_overlay if k == L.A_OVERLAY else (c_rear if k == L.A_REAR else c_mz)
-            out[i, j] = _encode(cmd, p[C_LIM + k])
+            k = act0 if j == 0 else (act1 if j == 1 else act2)
+            if k == L.A_OVERLAY:
+                out[i, j] = _encode(c_overlay, lim0)
+            elif k == L.A_REAR:
+                out[i, j] = _encode(c_rear, lim1)
+            else:
+                out[i, j] = _encode(c_mz, lim2)
     return bad

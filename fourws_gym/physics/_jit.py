@@ -57,7 +57,10 @@ def _drop_stale_caches() -> None:
 _drop_stale_caches()
 
 
-def jit(fn: F | None = None, *, inline: str = "never") -> Any:
-    """``numba.njit(cache=True, fastmath=FASTMATH, inline=inline)``."""
-    deco = njit(cache=True, fastmath=FASTMATH, inline=inline)  # type: ignore[call-overload]
+def jit(fn: F | None = None, *, inline: str = "never", strict: bool = False) -> Any:
+    """``numba.njit(cache=True, fastmath=FASTMATH, inline=inline)``; ``strict=True``: no fast-math
+    flags at all, for a kernel that must repeat numpy's arithmetic bit for bit (``contract`` fuses
+    a x b + c into one rounding, ``reassoc`` reorders sums and products; helpers inlined into a
+    strict kernel are compiled strict too)."""
+    deco = njit(cache=True, fastmath=False if strict else FASTMATH, inline=inline)  # type: ignore[call-overload]
     return deco if fn is None else deco(fn)
