@@ -427,3 +427,30 @@ def test_unitire_force_opposes_the_slip_at_any_slip_angle(alpha_deg: float) -> N
         fx, fy = T.unitire_forces(0.0, sign * math.radians(alpha_deg), fz, mu, 5.0e4, 7.0e4, 0.0)
         assert -sign * float(fy) > 0.99 * mu * fz  # saturated, against the slip
         assert float(np.hypot(fx, fy)) <= mu * fz * (1.0 + 1e-12)
+
+
+def test_brush_slip_for_force_scalar_is_the_array_inverse_bit_for_bit() -> None:
+    """The scalar kernel of brush_slip_for_force (the compiled baselines' feedforward), compiled
+    strict, gives the array function's bits: zero force, forces beyond the capacity, a tiny
+    capacity; and it inverts the brush force below the capacity."""
+    from fourws_gym.physics._jit import jit
+
+    @jit(strict=True)
+    def scalar(fy: np.ndarray, cap: np.ndarray, c: np.ndarray, out: np.ndarray) -> None:
+        for i in range(fy.size):
+            out[i] = T.brush_slip_for_force_scalar(fy[i], cap[i], c[i])
+
+    rng = np.random.default_rng(0)
+    n = 100_000
+    cap = rng.uniform(10.0, 2.0e4, n)
+    cap[:10] = 0.0
+    fy = rng.uniform(-1.3, 1.3, n) * cap
+    fy[10:20] = 0.0
+    c = rng.uniform(2.0e4, 2.0e5, n)
+    out = np.empty(n)
+    scalar(fy, cap, c, out)
+    np.testing.assert_array_equal(out, T.brush_slip_for_force(fy, cap, c))
+    inside = np.abs(fy) < 0.999 * cap
+    # F(alpha(F)) = F below the capacity, with the capacity as mu F_z (kappa = 1)
+    back = T.brush_lateral_force(out[inside], cap[inside], 1.0, c[inside])
+    np.testing.assert_allclose(back, fy[inside], rtol=1e-9, atol=1e-6)
