@@ -22,6 +22,7 @@ kernel repeats its operations; the tests hold the two to 1e-12).
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import Any
@@ -65,7 +66,6 @@ def _env_parts(env: Any) -> tuple[VehicleParams, str]:
 
 
 _OBS_WIDTHS = (len(FOURWS_OBS), len(FOURWS_OBS_INNOVATION))
-_KERNEL_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
 
 
 class _ObsController:
@@ -79,25 +79,24 @@ class _ObsController:
         self.actuators = actuators
         self.action_index = np.array(ACTUATOR_MODES[actuators], dtype=np.intp)
         self._limits = action_limits(self.vehicle)
-        self._row_key: tuple[Any, ...] | None = None
+        self._row_inputs: tuple[Any, ...] = ()
         self._row = np.zeros(0)
         if self._kind == K.KIND_PASSIVE:  # the others pack theirs once their own fields are set
             self._kernel_row()
 
-    def _kernel_inputs(self) -> dict[str, Any]:
-        """What the numpy law reads from ``self`` beyond the vehicle and the actuator mode."""
-        return {}
+    def _kernel_inputs(self) -> tuple[Any, ...]:
+        """What the numpy law reads from ``self`` beyond the vehicle and the actuator mode, in
+        the order of :func:`~fourws_gym.controllers.kernel.controller_row`'s arguments."""
+        return ()
 
     def _kernel_row(self) -> np.ndarray:
         """The kernel's parameter row (:func:`~fourws_gym.controllers.kernel.controller_row`),
-        packed from the attributes the numpy law reads; packed again should one be replaced."""
-        extra = self._kernel_inputs()
-        key = (self.vehicle, self.action_index, self._limits, *extra.values())
-        if self._row_key is None or len(key) != len(self._row_key) or any(
-            x is not y for x, y in zip(key, self._row_key)
-        ):
-            self._row = K.controller_row(self.vehicle, self.action_index, self._limits, self._kind, **extra)
-            self._row_key = key
+        packed (in ``__init__``) from the attributes the numpy law reads, and packed again
+        should one of them be replaced."""
+        inputs: tuple[Any, ...] = (self.vehicle, self.action_index, self._limits, *self._kernel_inputs())
+        if len(inputs) != len(self._row_inputs) or not all(map(operator.is_, inputs, self._row_inputs)):
+            self._row = K.controller_row(self.vehicle, self.action_index, self._limits, self._kind, *inputs[3:])
+            self._row_inputs = inputs
         return self._row
 
     @classmethod
@@ -142,9 +141,9 @@ class _ObsController:
         if backend == "numpy":
             return self._encode64(self._commands(self._decode(observation)))
         check_choice("backend", backend, ("kernel", "numpy"))
-        o = np.asarray(observation)
-        if o.dtype not in _KERNEL_DTYPES:
-            o = np.asarray(o, dtype=np.float64)
+        # float64 as decode_observation reads it (one compiled signature: a float32 batch of
+        # 2080 costs ~12 us to convert, a second specialization ~8 s more to compile)
+        o = np.asarray(observation, dtype=np.float64)
         if o.ndim == 0 or o.shape[-1] not in _OBS_WIDTHS:
             decode_observation(o, self.vehicle)  # raises its ValueError on the shape
         batch = o.reshape(-1, o.shape[-1])
@@ -254,8 +253,8 @@ class DualSpeedFeedforward(_ObsController):
         self.v_low, self.v_high = critical_speeds(self.vehicle, threshold)
         self._kernel_row()
 
-    def _kernel_inputs(self) -> dict[str, Any]:
-        return {"v_low": self.v_low, "v_high": self.v_high}
+    def _kernel_inputs(self) -> tuple[Any, ...]:
+        return self.v_low, self.v_high
 
     def _commands(self, d: dict[str, np.ndarray]) -> np.ndarray:
         v = d["vx"]
@@ -458,8 +457,8 @@ class AnalyticFourWS(DualSpeedFeedforward):
         self.gains = gains or AnalyticGains()
         super().__init__(vehicle, actuators, self.gains.threshold)
 
-    def _kernel_inputs(self) -> dict[str, Any]:
-        return {"v_low": self.v_low, "v_high": self.v_high, "gains": self.gains}
+    def _kernel_inputs(self) -> tuple[Any, ...]:
+        return self.v_low, self.v_high, self.gains
 
     def _saturation_angles(
         self, mu: np.ndarray, ax: np.ndarray

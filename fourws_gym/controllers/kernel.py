@@ -215,7 +215,7 @@ def _encode(cmd: float, lim: float) -> float:
 def controller_actions(obs: np.ndarray, p: np.ndarray, out: np.ndarray) -> int:
     """Actions of the controller in row ``p`` for every observation row, written into ``out``.
 
-    :param obs: (N, 16) or (N, 17) normalized FourWS-v0 observations (float32 or float64)
+    :param obs: (N, 16) or (N, 17) normalized FourWS-v0 observations, float64
     :param p: the controller row of :func:`controller_row`
     :param out: (N, n_act) float64, overwritten with the actions in [-1, 1] (before a float32 cast)
     :return: the number of rows with a NaN or inf (their actions are not computed: the caller
@@ -255,20 +255,20 @@ def controller_actions(obs: np.ndarray, p: np.ndarray, out: np.ndarray) -> int:
         c_mz = 0.0
         if kind != KIND_PASSIVE:
             # decode (baselines._ObsController._decode)
-            v = max(float(obs[i, I_VX]) * S_VX, v_min)
-            dfd = float(obs[i, I_DFD]) * S_DFD
+            v = max(obs[i, I_VX] * S_VX, v_min)
+            dfd = obs[i, I_DFD] * S_DFD
             w = _mode_weight(v, v0, d_below, d_above, in_phase)
             if kind == KIND_FEEDFORWARD:
                 zs = (-b + a * m * v * v / (cr * ll)) / (a + b * m * v * v / (cf * ll))
                 c_rear = zs * w * dfd
             else:
-                beta = float(obs[i, I_BETA]) * S_BETA
-                r = float(obs[i, I_R]) * S_R
-                r_ref = float(obs[i, I_RREF]) * S_RREF
-                mu = _clip(float(obs[i, I_MU]) * S_MU, MU_MIN, MU_MAX)
-                ax = float(obs[i, I_AX]) * S_AX
-                ay_m = float(obs[i, I_AY]) * S_AY
-                r_m = float(obs[i, I_RM]) * S_RM
+                beta = obs[i, I_BETA] * S_BETA
+                r = obs[i, I_R] * S_R
+                r_ref = obs[i, I_RREF] * S_RREF
+                mu = _clip(obs[i, I_MU] * S_MU, MU_MIN, MU_MAX)
+                ax = obs[i, I_AX] * S_AX
+                ay_m = obs[i, I_AY] * S_AY
+                r_m = obs[i, I_RM] * S_RM
                 # 1. yaw target
                 r_cap = min(yaw_margin * mu * GRAVITY / v, (abs(ay_m) + ay_slack * mu * GRAVITY) / v)
                 r_des = _clip(r_ref, -r_cap, r_cap)
