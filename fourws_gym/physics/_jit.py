@@ -58,11 +58,14 @@ _drop_stale_caches()
 
 
 def jit(fn: F | None = None, *, inline: str = "never", parallel: bool = False, strict: bool = False) -> Any:
-    """``numba.njit(cache=True, fastmath=FASTMATH, inline=inline, parallel=parallel)``;
+    """``numba.njit(cache=True, fastmath=FASTMATH, inline=inline, parallel=parallel,
+    error_model="numpy")``: a float division by zero gives inf or NaN as in numpy (which the
+    envs refuse, naming the quantity) instead of a ZeroDivisionError, and the division checks
+    no longer keep loops from vectorizing;
     ``strict=True``: no fast-math flags at all, for a kernel that must repeat numpy's arithmetic
     bit for bit (``contract`` fuses a x b + c into one rounding, ``reassoc`` reorders sums and
     products; helpers inlined into a strict kernel are compiled strict too)."""
     deco = njit(  # type: ignore[call-overload]
-        cache=True, fastmath=False if strict else FASTMATH, inline=inline, parallel=parallel
+        cache=True, fastmath=False if strict else FASTMATH, inline=inline, parallel=parallel, error_model="numpy"
     )
     return deco if fn is None else deco(fn)

@@ -121,7 +121,7 @@ def _axle(
     return fy, dfda, dfda * z / ((1.0 + z * z) * theta), abs(z) * theta * c / (3.0 * mu * fz * kappa)
 
 
-@jit
+@jit(inline="always")
 def ekf_model_row(
     beta: float, r: float, vx: float, theta: float, df: float, dr: float, mz: float,
     axm: float, mu: float, p: np.ndarray,

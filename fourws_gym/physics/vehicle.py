@@ -108,7 +108,7 @@ def _tire(
     return unitire_scalar(sx, alpha, fz, mu, kx, c, e)
 
 
-@jit
+@jit(inline="always")
 def forces_row(
     vx: float,
     vy: float,
