@@ -520,3 +520,31 @@ def test_the_parallel_step_gives_the_same_trajectories_with_one_or_two_threads()
     assert any(r.dtype == np.bool_ and r.any() for r in one)  # episodes ended and restarted
     small = run(2, 40)  # the serial kernel, the first 40 sub-envs (seeded 9 + i, as above)
     assert all(np.array_equal(a[:40], b) for a, b in zip(one, small))
+
+
+def test_step_active_and_copy_rows_continue_a_sub_env_exactly() -> None:
+    """copy_rows(src, dst) puts sub-env src's whole state into dst, so that dst continues
+    exactly as src does; step_active advances only the active sub-envs (the others keep
+    their state and observation, report reward 0 and no termination)."""
+    env = FourWSVectorEnv(4, scenario="random")
+    obs, _ = env.reset(seed=[21, 22, 23, 24])
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        obs, *_ = env.step(rng.uniform(-1, 1, (4, 2)).astype(np.float32))
+    env.copy_rows([0], [3])
+    np.testing.assert_array_equal(env.step_active(np.zeros((4, 2), np.float32), np.zeros(4, bool))[0][3], obs[0])
+    a = rng.uniform(-1, 1, (4, 2)).astype(np.float32)
+    a[3] = a[0]
+    frozen = obs[2].copy()
+    active = np.array([True, True, False, True])
+    for _ in range(30):
+        o, r, term, trunc, info = env.step_active(a, active)
+        np.testing.assert_array_equal(o[3], o[0])
+        assert r[3] == r[0] and info["cost"][3] == info["cost"][0] and r[2] == 0.0
+        np.testing.assert_array_equal(o[2], frozen)  # idle: untouched
+    with pytest.raises(ValueError, match="active has shape"):
+        env.step_active(a, np.ones(3, bool))
+    with pytest.raises(ValueError, match="info_keys"):
+        env.step_active(a, active, info_keys=("nope",))
+    with pytest.raises(ValueError, match=r"dst indices must be in \[0, 4\)"):
+        env.copy_rows([0], [4])

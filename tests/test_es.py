@@ -425,3 +425,41 @@ def test_compiled_population_residual_equals_the_numpy_definition(hidden: int, g
     assert np.abs(want).max() > 0.05  # the residual acts
     if gate is not None:
         assert (want[:, ::2] == 0.0).all() or gate_kind == "margin+innovation"
+
+
+@pytest.mark.parametrize(
+    ("gates", "vehicle"),
+    [
+        ({}, "sedan"),
+        ({"residual_gate": [0.15, 0.35], "innovation_gate": [0.08, 0.2]}, "sedan"),
+        ({"residual_gate": [0.15, 0.35]}, ["sedan", "sedan_two_track"]),
+    ],
+)
+def test_forked_population_fitness_is_the_full_one_bit_for_bit(tmp_path: Path, gates: dict, vehicle: object) -> None:  # type: ignore[type-arg]
+    """Members simulated once per episode until the gate opens, then forked: the fitness, reward,
+    time outside, spins and steps equal population_fitness's exactly, with fewer steps run."""
+    from agents.es.train import can_fork, population_fitness, population_fitness_forked
+
+    env_kwargs = {**TINY_ES["env_kwargs"], "vehicle": vehicle,
+                  "observe_innovation": "innovation_gate" in gates}
+    cfg = load_config(write(tmp_path, {**TINY_ES, "env_kwargs": env_kwargs,
+                                       "algo_kwargs": {**TINY_ES["algo_kwargs"], **gates}}))
+    s = settings(cfg.algo_kwargs)
+    P, E, hidden = 5, 4, 4
+    n_obs = 17 if "innovation_gate" in gates else 16
+    rng = np.random.default_rng(7)
+    thetas = 0.8 * rng.standard_normal((P, n_params(n_obs, hidden, 2)))
+    mu, sd = np.zeros(n_obs), np.ones(n_obs)
+    gate = gate_for(tuple(gates["residual_gate"]), n_obs, tuple(gates.get("innovation_gate") or ()) or None) \
+        if gates else None
+    seeds = np.array([5_000_011, 5_000_012, 5_000_013, 5_000_014])
+    s = settings({**cfg.algo_kwargs, "hidden": hidden})
+    env = make_env(cfg, P * E)
+    assert can_fork(env)
+    full = population_fitness(env, thetas, mu, sd, s, 2, seeds, gate, cfg.objective)
+    forked = population_fitness_forked(env, thetas, mu, sd, s, 2, seeds, gate, cfg.objective)
+    for key in ("fitness", "reward", "outside", "spin", "steps"):
+        np.testing.assert_array_equal(forked[key], full[key], err_msg=key)
+    assert len(set(full["fitness"].tolist())) > 1  # the members differ
+    if gates:
+        assert float(forked["simulated"]) < float(full["simulated"])  # and fewer steps ran

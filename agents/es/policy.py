@@ -27,7 +27,7 @@ from agents.common.rundir import atomic_path
 from fourws_gym.mirror import OBS_MIRROR, OBS_MIRROR_INNOVATION, mirror_observation
 
 __all__ = [
-    "Gate", "MLPResidual", "find_es_policy", "gate_factor", "gate_for", "init_theta", "n_params",
+    "Gate", "MLPResidual", "find_es_policy", "gate_factor", "gate_for", "gate_values", "init_theta", "n_params",
     "population_residual", "population_residual_reference", "unpack",
 ]
 
@@ -130,6 +130,32 @@ def _tanh(v: float) -> float:
     return y if v >= 0.0 else -y
 
 
+@njit(cache=True, inline="always")
+def _gate(obs: np.ndarray, i: int, gate: np.ndarray) -> float:
+    """Row i's gate factor in [0, 1] (1 without a gate; see :func:`_residual_rows`)."""
+    g = 1.0
+    if gate.shape[0] >= 3:
+        g = min(max((gate[2] - obs[i, int(gate[0])]) / (gate[2] - gate[1]), 0.0), 1.0)
+        if gate.shape[0] == 6:
+            gi = min(max((abs(obs[i, int(gate[3])]) - gate[4]) / (gate[5] - gate[4]), 0.0), 1.0)
+            g = max(g, gi)
+    return g
+
+
+@njit(cache=True)
+def _gate_rows(obs: np.ndarray, gate: np.ndarray, out: np.ndarray) -> None:
+    for i in range(obs.shape[0]):
+        out[i] = _gate(obs, i, gate)
+
+
+def gate_values(obs: np.ndarray, gate: np.ndarray) -> np.ndarray:
+    """The gate factor of every row of ``obs`` (N, n_obs), exactly as :func:`population_residual`
+    computes it (``gate``: :func:`_gate_row`'s array; empty: no gate, all 1)."""
+    out = np.empty(obs.shape[0])
+    _gate_rows(obs, np.asarray(gate, dtype=np.float64), out)
+    return out
+
+
 @njit(cache=True)
 def _residual_rows(
     w1t: np.ndarray, rest: np.ndarray, obs: np.ndarray, episodes: int, mu: np.ndarray, sd: np.ndarray,
@@ -150,12 +176,7 @@ def _residual_rows(
     h = np.empty(n_in)
     hm = np.empty(n_in)
     for i in range(n):
-        g = 1.0
-        if gate.shape[0] >= 3:
-            g = min(max((gate[2] - obs[i, int(gate[0])]) / (gate[2] - gate[1]), 0.0), 1.0)
-            if gate.shape[0] == 6:
-                gi = min(max((abs(obs[i, int(gate[3])]) - gate[4]) / (gate[5] - gate[4]), 0.0), 1.0)
-                g = max(g, gi)
+        g = _gate(obs, i, gate)
         if g == 0.0:
             for a in range(n_act):
                 out[i, a] = 0.0

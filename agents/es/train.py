@@ -47,7 +47,7 @@ from agents.common.config import ESConfig
 from agents.common.objective import EpisodeStats, Objective, is_better
 from agents.common.rundir import append_eval_row, atomic_path, plot_learning_curve, rewind_records
 from agents.common.validation import check_env, make_env, validate_policy
-from agents.es.policy import Gate, MLPResidual, gate_for, init_theta, population_residual
+from agents.es.policy import Gate, MLPResidual, gate_for, gate_values, init_theta, population_residual
 from fourws_gym.config import check_int, check_range, from_dict
 from fourws_gym.mirror import mirror_observation
 
@@ -222,7 +222,7 @@ def population_fitness(
     steps = np.zeros(N)
     spin = np.zeros(N, dtype=bool)
     while not done.all():
-        a = population_residual(thetas, obs.reshape(P, E, -1).astype(np.float64), mu, sd, s.hidden, n_act, gate)
+        a = population_residual(thetas, obs.reshape(P, E, -1), mu, sd, s.hidden, n_act, gate)
         obs, r, term, trunc, info = env.step(a.reshape(N, n_act).astype(np.float32))
         live = ~done
         rew += np.where(live, r, 0.0)
@@ -230,8 +230,15 @@ def population_fitness(
         steps += live
         spin |= live & term
         done |= term | trunc
+    return _fitness_of(rew, cost, steps, spin, P, E, s, objective, simulated=float(steps.sum()))
+
+
+def _fitness_of(
+    rew: np.ndarray, cost: np.ndarray, steps: np.ndarray, spin: np.ndarray, P: int, E: int, s: ESSettings,
+    objective: Objective | None, simulated: float,
+) -> dict[str, np.ndarray]:
     stats = EpisodeStats(reward=rew, cost_steps=cost, steps=steps, spun=spin.astype(np.float64),
-                         yaw_sq_err=np.full(N, np.nan))
+                         yaw_sq_err=np.full(P * E, np.nan))
     fit = (objective or Objective()).per_episode(stats).reshape(P, E)
     return {
         "fitness": member_fitness(fit, s.cvar_fraction, s.cvar_weight),
@@ -239,7 +246,98 @@ def population_fitness(
         "outside": cost.reshape(P, E).sum(axis=1) / steps.reshape(P, E).sum(axis=1),
         "spin": spin.reshape(P, E).mean(axis=1),
         "steps": steps.reshape(P, E).sum(axis=1),
+        "simulated": np.array(simulated),
     }
+
+
+def can_fork(env: Any) -> bool:
+    """Whether :func:`population_fitness_forked` applies: the run's env stack is the residual
+    wrapper directly on FourWS-v0's vector env with its built-in reward (no user wrappers)."""
+    from fourws_gym.envs import FourWSVectorEnv
+    from fourws_gym.wrappers import ResidualAction
+
+    return isinstance(env, ResidualAction) and isinstance(env.env, FourWSVectorEnv) and env.env.builtin_reward
+
+
+def population_fitness_forked(
+    env: Any, thetas: np.ndarray, mu: np.ndarray, sd: np.ndarray, s: ESSettings, n_act: int, seeds: np.ndarray,
+    gate: Gate | None = None, objective: Objective | None = None,
+) -> dict[str, np.ndarray]:
+    """:func:`population_fitness`, bit for bit, simulating each episode once until the
+    residual's gate first opens on it.
+
+    Every member drives the same episodes with the same noise (common random numbers), and
+    while the gate is 0 the residual is exactly 0: until then all members' states are the
+    same. So member 0's sub-env of each episode runs alone (the trunk), and at the first step
+    where the gate opens on it, its state is copied into every other member's sub-env of that
+    episode (:meth:`~fourws_gym.envs.FourWSVectorEnv.copy_rows`), which from then on run on
+    their own (:meth:`~fourws_gym.envs.FourWSVectorEnv.step_active`). An episode that ends
+    before its gate opens is driven once for all members. The steps counted (``steps``) are
+    the members' steps, as in :func:`population_fitness`; ``simulated`` is what ran.
+
+    :param env: the run's env stack: :class:`~fourws_gym.wrappers.ResidualAction` on a
+        :class:`~fourws_gym.envs.FourWSVectorEnv` of P x E sub-envs (:func:`can_fork`)
+    """
+    from fourws_gym.controllers import GroupedPolicy
+    from fourws_gym.controllers.residual import compose_residual
+
+    raw, base, scale = env.env, env.base, env.scale
+    P, E = len(thetas), len(seeds)
+    N = P * E
+    obs, _ = env.reset(seed=np.tile(seeds, P))
+    obs = np.array(obs)
+    gate_row = np.zeros(0) if gate is None else np.asarray(gate, dtype=np.float64)
+    forked = np.zeros(E, dtype=bool)
+    active = np.zeros(N, dtype=bool)
+    active[:E] = True
+    done = np.zeros(N, dtype=bool)
+    rew = np.zeros(N)
+    cost = np.zeros(N)
+    steps = np.zeros(N)
+    spin = np.zeros(N, dtype=bool)
+    members = np.arange(1, P) * E
+    applied = np.zeros((N, n_act), dtype=np.float32)
+    simulated = 0.0
+    while not done.all():
+        # fork the episodes whose gate opens now (on the trunk's observation)
+        g = gate_values(obs[:E], gate_row)
+        fork = (g > 0.0) & ~forked & ~done[:E]
+        if fork.any():
+            src = np.repeat(np.flatnonzero(fork), P - 1)
+            dst = (members[None, :] + np.flatnonzero(fork)[:, None]).ravel()
+            src = np.tile(np.flatnonzero(fork), P - 1)
+            dst = (members[:, None] + np.flatnonzero(fork)[None, :]).ravel()
+            raw.copy_rows(src, dst)
+            obs[dst] = obs[src]
+            for arr in (rew, cost, steps):
+                arr[dst] = arr[src]
+            active[dst] = True
+            forked |= fork
+        rows = np.flatnonzero(active)
+        res = population_residual(thetas, obs.reshape(P, E, -1), mu, sd, s.hidden, n_act, gate)
+        a = res.reshape(N, n_act).astype(np.float32)
+        if isinstance(base, GroupedPolicy):
+            b = base.predict_rows(obs[rows], rows)
+        else:
+            b, _ = base.predict(obs[rows])
+        applied[rows] = compose_residual(b, np.asarray(a[rows], dtype=np.float64), scale)
+        obs, r, term, trunc, info = raw.step_active(applied, active)
+        simulated += rows.size
+        rew[rows] += r[rows]
+        cost[rows] += info["cost"][rows]
+        steps[rows] += 1.0
+        spin[rows] |= term[rows]
+        ended = rows[(term | trunc)[rows]]
+        done[ended] = True
+        active[ended] = False
+        # an episode that ended before its gate opened: every member's is the trunk's
+        trunk_end = ended[(ended < E) & ~forked[ended % E]]
+        if trunk_end.size:
+            dst = (members[:, None] + trunk_end[None, :]).ravel()
+            src = np.tile(trunk_end, P - 1)
+            for arr in (rew, cost, steps, spin, done):
+                arr[dst] = arr[src]
+    return _fitness_of(rew, cost, steps, spin, P, E, s, objective, simulated)
 
 
 def member_fitness(episode_fitness: np.ndarray, cvar_fraction: float = 1.0, cvar_weight: float = 1.0) -> np.ndarray:
@@ -334,6 +432,7 @@ def train_es(cfg: ESConfig, run: Path, resume: bool = False, progress_bar: bool 
         gen, num_timesteps, next_eval = 0, 0, 0
         best = {"score": None}
     gate = gate_for(s.residual_gate, len(mu), s.innovation_gate)
+    fitness = population_fitness_forked if can_fork(env) else population_fitness
     writer = SummaryWriter(str(run / "tb" / "es"))
     bar = tqdm(total=cfg.total_timesteps, initial=min(num_timesteps, cfg.total_timesteps), unit="step",
                unit_scale=True, disable=not progress_bar, desc="ES")
@@ -373,7 +472,7 @@ def train_es(cfg: ESConfig, run: Path, resume: bool = False, progress_bar: bool 
         seeds = TRAIN_SEED + (cfg.seed * 1_000_000 + gen) * s.episodes + np.arange(s.episodes, dtype=np.int64)
         eps = rng.standard_normal((s.pairs, theta.size))
         thetas = np.concatenate([theta + sigma * eps, theta - sigma * eps, theta[None]])
-        res = population_fitness(env, thetas, mu, sd, s, n_act, seeds, gate, cfg.objective)
+        res = fitness(env, thetas, mu, sd, s, n_act, seeds, gate, cfg.objective)
         w = centered_ranks(res["fitness"][:-1])
         grad = ((w[: s.pairs] - w[s.pairs :])[:, None] * eps).sum(axis=0) / (2 * s.pairs * sigma)
         m = 0.9 * m + 0.1 * grad
@@ -391,6 +490,7 @@ def train_es(cfg: ESConfig, run: Path, resume: bool = False, progress_bar: bool 
         writer.add_scalar("es/lr", lr, num_timesteps)
         writer.add_scalar("es/sigma", sigma, num_timesteps)
         writer.add_scalar("time/wall_s", time.time() - t0, num_timesteps)
+        writer.add_scalar("es/simulated_share", float(res["simulated"]) / max(n, 1), num_timesteps)
     bar.close()
     writer.close()
     env.close()

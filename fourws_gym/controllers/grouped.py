@@ -60,3 +60,25 @@ class GroupedPolicy:
             out[idx] = a
         assert out is not None  # groups is non-empty
         return out, state
+
+    def predict_rows(self, observation: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """The actions of the sub-envs ``rows`` only, from their observations
+        ``observation`` (len(rows), n_obs), each by its own group's policy."""
+        obs = np.asarray(observation)
+        r = np.asarray(rows, dtype=np.intp)
+        if obs.ndim != 2 or obs.shape[0] != r.shape[0]:
+            raise ValueError(f"observation has shape {obs.shape}, expected ({r.shape[0]}, n_obs): one row per row")
+        g = self.groups[r]
+        out: np.ndarray | None = None
+        for k, pol in enumerate(self.policies):
+            sel = np.flatnonzero(g == k)
+            if sel.size == 0:
+                continue
+            a = np.asarray(pol.predict(obs[sel])[0])
+            if out is None:
+                out = np.zeros((obs.shape[0],) + a.shape[1:], dtype=a.dtype)
+            out[sel] = a
+        if out is None:
+            return np.zeros((0, 0), dtype=np.float32)
+        return out
+

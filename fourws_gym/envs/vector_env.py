@@ -219,6 +219,57 @@ class FourWSVectorEnv(VectorEnv):
                 np.logical_or(terminated, truncated, out=self._autoreset)
         return obs, reward, terminated, truncated, info
 
+    @property
+    def builtin_reward(self) -> bool:
+        """Whether the reward is the built-in :class:`~fourws_gym.task.StabilityReward`
+        (computed in the kernel; :meth:`step_active` needs it)."""
+        return bool(self.core.reward_fn.builtin)
+
+    def step_active(
+        self, actions: np.ndarray, active: np.ndarray, info_keys: Sequence[str] = ("cost",)
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        """Step only the ``active`` sub-envs (NEXT_STEP autoreset mode, the built-in reward):
+        the others keep their state and observation and report reward 0, terminated and
+        truncated False. For batched searches that advance a subset of the sub-envs, e.g. an
+        ES population that forks from one sub-env (:meth:`copy_rows`). Returns the info columns
+        ``info_keys`` only (copies), not the full info dict.
+
+        :param actions: (num_envs, n_actions) actions (those of idle sub-envs are ignored)
+        :param active: (num_envs,) bool, the sub-envs to step
+        :param info_keys: names of :data:`fourws_gym.spec.INFO_NAMES` to return
+        """
+        if self._needs_reset:
+            raise RuntimeError("call reset() before step()")
+        if self.autoreset_mode != AutoresetMode.NEXT_STEP:
+            raise ValueError("step_active needs the NEXT_STEP autoreset mode")
+        act = np.asarray(active, dtype=np.bool_)
+        if act.shape != (self.num_envs,):
+            raise ValueError(f"active has shape {act.shape}, expected ({self.num_envs},)")
+        cols = [INFO_NAMES.index(k) for k in info_keys if k in INFO_NAMES]
+        if len(cols) != len(info_keys):
+            raise ValueError(f"info_keys {list(info_keys)}: valid names are {list(INFO_NAMES)}")
+        a = check_action(actions, self._n_act, self.num_envs, clip=False)
+        core = self.core
+        core.step(a, self._autoreset & act, act)
+        done = core.terminated | core.truncated
+        self._autoreset[act] = done[act]
+        info = {k: core.info[:, j].copy() for k, j in zip(info_keys, cols)}
+        return core.obs.astype(np.float32), core.reward.copy(), core.terminated.copy(), core.truncated.copy(), info
+
+    def copy_rows(self, src: Sequence[int] | np.ndarray, dst: Sequence[int] | np.ndarray) -> None:
+        """Sub-env ``src[k]``'s whole state (episode, step, plant, estimator, observation, and
+        whether it is due for an autoreset) into sub-env ``dst[k]``: it continues exactly as
+        ``src[k]`` would (the same noise: the key is copied too)."""
+        s = np.asarray(src, dtype=np.intp)
+        d = np.asarray(dst, dtype=np.intp)
+        if s.shape != d.shape or s.ndim != 1:
+            raise ValueError(f"src and dst must be 1-D of the same length, got {s.shape} and {d.shape}")
+        for name, idx in (("src", s), ("dst", d)):
+            if idx.size and (idx.min() < 0 or idx.max() >= self.num_envs):
+                raise ValueError(f"{name} indices must be in [0, {self.num_envs}), got {idx.tolist()}")
+        self.core.copy_rows(s, d)
+        self._autoreset[d] = self._autoreset[s]
+
     def _infos(
         self, cols: np.ndarray | None = None, rew: np.ndarray | None = None, mask: np.ndarray | None = None
     ) -> dict[str, Any]:

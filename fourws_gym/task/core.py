@@ -250,6 +250,7 @@ class TaskCore:
         self.terminated = np.zeros(n, dtype=np.bool_)
         self.truncated = np.zeros(n, dtype=np.bool_)
         self.cmd = np.zeros((n, 3))
+        self._all_active = np.ones(n, dtype=np.bool_)
 
     @staticmethod
     def _maneuver(s: object, vehicle: VehicleParams) -> M.Maneuver:
@@ -285,18 +286,31 @@ class TaskCore:
             self.ecu, self.aux, self.out, self.env, self.obs, self.info, self.rew,
         )
 
-    def step(self, action: np.ndarray, autoreset: np.ndarray) -> None:
-        """Advance all envs; ``action`` is (N, n_actions), validated (finite), clipped to
-        [-1, 1] here; envs flagged in ``autoreset`` reset instead (NEXT_STEP)."""
+    def step(self, action: np.ndarray, autoreset: np.ndarray, active: np.ndarray | None = None) -> None:
+        """Advance all envs (or the ``active`` ones: the others keep their state, info and
+        reward-term rows, and get reward 0 and terminated/truncated False); ``action`` is (N,
+        n_actions), validated (finite), clipped to [-1, 1] here; envs flagged in ``autoreset``
+        reset instead (NEXT_STEP)."""
         self.cmd[:, self.action_index] = action
         builtin = self.reward_fn.builtin
+        if active is not None and not builtin:
+            raise ValueError("stepping a subset of the sub-envs needs the built-in reward (StabilityReward)")
         prev = None if builtin else self.aux[:, K.X_PREV_A : K.X_PREV_A + 3].copy()
-        self.info = np.empty((self.num_envs, K.NINFO))
-        self.rew = np.zeros((self.num_envs, len(self.reward_names))) if not builtin else np.empty_like(self.rew)
+        if active is None:
+            active = self._all_active
+            self.info = np.empty((self.num_envs, K.NINFO))
+            self.rew = np.zeros((self.num_envs, len(self.reward_names))) if not builtin else np.empty_like(self.rew)
+        else:
+            self.info = self.info.copy()
+            self.rew = self.rew.copy()
+            idle = ~active
+            self.reward[idle] = 0.0
+            self.terminated[idle] = False
+            self.truncated[idle] = False
         parallel = self.num_envs >= PARALLEL_MIN_ENVS and numba.get_num_threads() > 1
         kernel = K.env_step_parallel if parallel else K.env_step
         finite = kernel(
-            self.cmd, autoreset, self.key, self.episode, self.step_count, self.scen, self.tab,
+            self.cmd, autoreset, active, self.key, self.episode, self.step_count, self.scen, self.tab,
             self.template, self.p, self.pb, self.pn, self.cfg, self.cu, self.vc, self.rw, self.x, self.act,
             self.xh, self.P, self.ecu, self.aux, self.out, self.env, self.obs, self.info, self.rew,
             self.reward, self.terminated, self.truncated,
@@ -306,6 +320,18 @@ class TaskCore:
         if not builtin:
             assert prev is not None
             self._python_reward(prev, autoreset)
+
+    def copy_rows(self, src: np.ndarray, dst: np.ndarray) -> None:
+        """Sub-env ``src[k]``'s whole state into sub-env ``dst[k]`` (seed key, episode and step
+        counters, scenario, plant, vehicle, actuator, EKF, task and output rows): from then on
+        ``dst[k]`` continues exactly as ``src[k]`` would."""
+        src = np.asarray(src, dtype=np.intp)
+        dst = np.asarray(dst, dtype=np.intp)
+        for name in (*self.STATE_ARRAYS, "pn", "template"):
+            arr = getattr(self, name)
+            arr[dst] = arr[src]
+        for i, j in zip(src.tolist(), dst.tolist()):
+            self.vehicles[j] = self.vehicles[i]
 
     def _raise_non_finite(self) -> None:
         """Name the first sub-env, its step and its first non-finite quantity."""

@@ -219,16 +219,17 @@ def env_reset(
 @jit
 def env_step_rows(
     lo: int, hi: int,
-    action: np.ndarray, autoreset: np.ndarray, key: np.ndarray, episode: np.ndarray,
+    action: np.ndarray, autoreset: np.ndarray, active: np.ndarray, key: np.ndarray, episode: np.ndarray,
     step: np.ndarray, scen: np.ndarray, tab: np.ndarray, template: np.ndarray, p: np.ndarray,
     pb: np.ndarray, pn: np.ndarray, cfg: np.ndarray, cu: np.ndarray, vc: np.ndarray, rw: np.ndarray,
     x: np.ndarray, act: np.ndarray, xh: np.ndarray, P: np.ndarray, ecu: np.ndarray,
     aux: np.ndarray, out: np.ndarray, env: np.ndarray, obs: np.ndarray, info: np.ndarray,
     rew_terms: np.ndarray, reward: np.ndarray, terminated: np.ndarray, truncated: np.ndarray,
 ) -> bool:
-    """Advance the envs ``lo <= i < hi`` by one control step (envs flagged ``autoreset`` reset
-    instead: the NEXT_STEP autoreset of the vector env). Each row depends on its own arrays
-    only, so any partition of the rows gives the same results (:func:`env_step_parallel`).
+    """Advance the envs ``lo <= i < hi`` that are ``active`` by one control step (envs flagged
+    ``autoreset`` reset instead: the NEXT_STEP autoreset of the vector env); the others are
+    left as they are. Each row depends on its own arrays only, so any partition of the rows
+    gives the same results (:func:`env_step_parallel`).
 
     ``action`` is (N, 3): (front overlay, rear steer, yaw moment), zero for the actuators the
     agent does not command; it is clipped to [-1, 1] in place (the documented behaviour for
@@ -244,6 +245,8 @@ def env_step_rows(
     builtin = cfg[C_BUILTIN_REWARD] > 0.5
     finite = True
     for i in range(lo, hi):
+        if not active[i]:
+            continue
         if autoreset[i]:
             episode[i] += 1
             env_reset(
@@ -294,7 +297,7 @@ BLOCK = 64  # rows per task of the parallel step
 
 @jit
 def env_step(
-    action: np.ndarray, autoreset: np.ndarray, key: np.ndarray, episode: np.ndarray,
+    action: np.ndarray, autoreset: np.ndarray, active: np.ndarray, key: np.ndarray, episode: np.ndarray,
     step: np.ndarray, scen: np.ndarray, tab: np.ndarray, template: np.ndarray, p: np.ndarray,
     pb: np.ndarray, pn: np.ndarray, cfg: np.ndarray, cu: np.ndarray, vc: np.ndarray, rw: np.ndarray,
     x: np.ndarray, act: np.ndarray, xh: np.ndarray, P: np.ndarray, ecu: np.ndarray,
@@ -303,14 +306,14 @@ def env_step(
 ) -> bool:
     """:func:`env_step_rows` over every env, on the calling thread."""
     return env_step_rows(
-        0, action.shape[0], action, autoreset, key, episode, step, scen, tab, template, p, pb, pn, cfg, cu, vc,
+        0, action.shape[0], action, autoreset, active, key, episode, step, scen, tab, template, p, pb, pn, cfg, cu, vc,
         rw, x, act, xh, P, ecu, aux, out, env, obs, info, rew_terms, reward, terminated, truncated,
     )
 
 
 @jit(parallel=True)
 def env_step_parallel(
-    action: np.ndarray, autoreset: np.ndarray, key: np.ndarray, episode: np.ndarray,
+    action: np.ndarray, autoreset: np.ndarray, active: np.ndarray, key: np.ndarray, episode: np.ndarray,
     step: np.ndarray, scen: np.ndarray, tab: np.ndarray, template: np.ndarray, p: np.ndarray,
     pb: np.ndarray, pn: np.ndarray, cfg: np.ndarray, cu: np.ndarray, vc: np.ndarray, rw: np.ndarray,
     x: np.ndarray, act: np.ndarray, xh: np.ndarray, P: np.ndarray, ecu: np.ndarray,
@@ -325,7 +328,7 @@ def env_step_parallel(
     ok = np.ones(nb, dtype=np.bool_)
     for b in prange(nb):
         ok[b] = env_step_rows(
-            b * BLOCK, min(n, (b + 1) * BLOCK), action, autoreset, key, episode, step, scen, tab, template, p,
+            b * BLOCK, min(n, (b + 1) * BLOCK), action, autoreset, active, key, episode, step, scen, tab, template, p,
             pb, pn, cfg, cu, vc, rw, x, act, xh, P, ecu, aux, out, env, obs, info, rew_terms, reward, terminated,
             truncated,
         )
