@@ -162,14 +162,15 @@ def sample_scenario(key: np.int64, ep: np.int64, cu: np.ndarray, pn: np.ndarray,
 
 @jit
 def _cap_steering(s: np.ndarray, pn: np.ndarray) -> None:
-    """Hold the drawn steering amplitude at the steering wheel's end stop (steering_ratio x
-    road_wheel_angle_max), the multisine's components scaled with it. Above the critical speed
-    of an oversteering car 1 + K v^2 < 0 (no steady state): the steer for mu g has the wrong
-    sign and min(level x it, 540 deg) no bound on its magnitude, which this cap gives. (Kept
-    apart from the draw, which the stop never touches on the default cars, so that their draws
-    keep every bit: the kernels' fast-math reassociates a changed expression.)"""
+    """Hold the drawn steering amplitude's magnitude at 540 deg and the steering wheel's end
+    stop (steering_ratio x road_wheel_angle_max), the multisine's components scaled with it.
+    Above the critical speed of an oversteering car 1 + K v^2 < 0 (no steady state): the steer
+    for mu g has the wrong sign and min(level x it, 540 deg) no bound on its magnitude, which
+    this cap gives. (Kept apart from the draw, which the cap never touches on the default cars,
+    so that their draws keep every bit: the kernels' fast-math reassociates a changed
+    expression.)"""
     amp = s[M.S_AMP]
-    stop = M.steering_wheel_stop(pn)
+    stop = min(M.steering_wheel_stop(pn), math.radians(540.0))
     if abs(amp) <= stop:
         return
     scale = stop / abs(amp)

@@ -69,9 +69,12 @@ OVERSTEER = SEDAN.with_changes(
 )
 
 
-@pytest.mark.parametrize("case", ["ratio_1", "ratio_4_rack_30", "oversteer", "sedan"])
+@pytest.mark.parametrize("case", ["ratio_1", "ratio_4_rack_30", "oversteer", "oversteer_ratio_16", "sedan"])
 def test_curriculum_amplitude_stays_within_540_deg_and_the_end_stop(case: str) -> None:
-    veh = {"ratio_1": SEDAN.with_changes(steering_ratio=1.0), "oversteer": OVERSTEER, "sedan": SEDAN}.get(case)
+    veh = {
+        "ratio_1": SEDAN.with_changes(steering_ratio=1.0), "oversteer": OVERSTEER, "sedan": SEDAN,
+        "oversteer_ratio_16": OVERSTEER.with_changes(steering_ratio=16.0),  # end stop 720 deg: 540 caps
+    }.get(case)
     if veh is None:
         veh = SEDAN.with_changes(steering_ratio=4.0, road_wheel_angle_max=math.radians(30.0))
     rack = getattr(veh, "road_wheel_angle_max", math.radians(45.0))
