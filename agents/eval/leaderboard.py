@@ -286,6 +286,8 @@ def build_parser(prog: str) -> argparse.ArgumentParser:
                    help=f"rows to train and show; repeatable (default: all of {[e.name for e in ENTRIES]})")
     p.add_argument("--jobs", type=int, default=1, help="training runs at a time (each on one thread)")
     p.add_argument("--no-train", action="store_true", help="only evaluate the runs that finished")
+    p.add_argument("--train-only", action="store_true",
+                   help="only train (evaluate later, e.g. once the headroom record is there)")
     p.add_argument("--publish", action="store_true",
                    help="also write docs/leaderboard.md and agents/results/leaderboard.json")
     return p
@@ -301,6 +303,8 @@ def run(args: argparse.Namespace, command: str) -> int:
     entries = [e for e in ENTRIES if not args.only or e.name in args.only]
     if not args.no_train:
         train_missing(entries, args.seeds, args.out, args.jobs)
+    if args.train_only:
+        return 0
     rows = collect(entries, args.seeds, args.out)
     md = write(rows, entries, args.out, command)
     print(md.read_text())
