@@ -207,3 +207,29 @@ def test_agents_modules_import_no_private_name_of_another(path: Path) -> None:
         if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("agents") and node.module != own:
             private = [a.name for a in node.names if a.name.startswith("_")]
             assert not private, f"{own} imports private {private} from {node.module}"
+
+
+def test_importing_agents_leaves_the_environment_alone() -> None:
+    """No module changes os.environ's thread settings at import (the CI failure of stop 24).
+
+    numba re-reads NUMBA_* variables before each compile; one module that set
+    NUMBA_NUM_THREADS at import, after a parallel kernel had started numba's threads, made
+    every later compile in the process raise RuntimeError.
+    """
+    import subprocess
+    import sys
+
+    script = (
+        "import os, pkgutil, importlib, agents\n"
+        "keys = ('NUMBA_NUM_THREADS', 'OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS')\n"
+        "before = {k: os.environ.get(k) for k in keys}\n"
+        "for m in pkgutil.walk_packages(agents.__path__, 'agents.'):\n"
+        "    if not m.name.endswith('__main__') and not m.name.startswith('agents.ray'):\n"
+        "        importlib.import_module(m.name)\n"
+        "after = {k: os.environ.get(k) for k in keys}\n"
+        "assert before == after, (before, after)\n"
+    )
+    env = {k: v for k, v in __import__("os").environ.items() if not k.endswith("_NUM_THREADS")}
+    done = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True,
+                          cwd=Path(__file__).resolve().parents[1], timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]

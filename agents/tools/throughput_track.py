@@ -6,7 +6,7 @@
 Both envs are made with ``gym.make`` (default configurations, the wrappers gym.make adds),
 actions are sampled before the timing (``action_space.sample()`` with a fixed seed), nothing is
 rendered, and an episode that ends is reset inside the timed loop (resets count). The process
-is pinned to one CPU core (``os.sched_setaffinity``) with single-threaded math libraries.
+is pinned to one CPU core (``os.sched_setaffinity``) and numba runs one thread.
 Each repeat times ``--steps`` (ours) or ``--racetrack-steps`` (racetrack-v0) env steps after a
 short warm-up; the table gives the median, min and max over the repeats, and the ratio of the
 medians. One env step is 1/policy_frequency of simulated time: 0.05 s for FourWSTrack-v0
@@ -16,22 +16,19 @@ also gives simulated seconds per wall-clock second.
 
 from __future__ import annotations
 
+import argparse
 import os
+import statistics
+import sys
+import time
+import warnings
+from collections.abc import Sequence
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
+import gymnasium as gym
+import numba
 
-import argparse  # noqa: E402
-import statistics  # noqa: E402
-import sys  # noqa: E402
-import time  # noqa: E402
-import warnings  # noqa: E402
-from collections.abc import Sequence  # noqa: E402
-
-import gymnasium as gym  # noqa: E402
-
-import fourws_gym  # noqa: E402, F401  (registers FourWSTrack-v0)
-from agents.common.cli import parser, run_main  # noqa: E402
+import fourws_gym  # noqa: F401  (registers FourWSTrack-v0)
+from agents.common.cli import parser, run_main
 
 
 def pin_to_one_core() -> int | None:
@@ -84,6 +81,9 @@ def main(argv: Sequence[str] | None = None, prog: str = "fourws throughput-track
 def measure(args: argparse.Namespace) -> dict[str, float]:
     """Time both envs; print the table; return the medians and their ratios."""
     core = pin_to_one_core()
+    # one thread through the runtime API: changing NUMBA_NUM_THREADS in os.environ once numba's
+    # threads are up breaks every later compile in the process (numba reloads its config)
+    numba.set_num_threads(1)
     warnings.filterwarnings("ignore")  # racetrack-v0's "out of date" deprecation notice
     import highway_env  # noqa: F401  (registers racetrack-v0)
 
