@@ -70,16 +70,20 @@ class Entry:
     what: str
 
 
+# Budgets: the whole table (6 learned rows x 3 seeds) trains in about 75 min on one core of
+# the 2-core machine the committed table was made on (SAC and TQC are ~100x slower per env
+# step than PPO: a gradient step per env step). They are smaller than the recipes' own
+# (configs/train/*.yaml total_timesteps); ``fourws train --config`` gives those.
 ENTRIES: tuple[Entry, ...] = (
     Entry(PASSIVE, None, 0, "the conventional car: rear wheels straight, no overlay"),
     Entry(REFERENCE, None, 0, "the analytic 4WS baseline (tuned on training episodes)"),
-    Entry("ppo", "ppo.yaml", 1_000_000, "stable-baselines3 PPO from scratch"),
-    Entry("sac", "sac.yaml", 200_000, "stable-baselines3 SAC from scratch"),
-    Entry("tqc", "tqc.yaml", 100_000, "sb3-contrib TQC from scratch"),
-    Entry("ppo_lagrangian", "ppo_lagrangian.yaml", 1_000_000, "PPO-Lagrangian on info['cost'], limit 0.04 per step"),
-    Entry("ppo_residual", "ppo_residual.yaml", 800_000, "PPO on a residual x 0.5 on AnalyticFourWS"),
-    Entry("es_residual", "es_residual_multicar.yaml", 300_000_000,
-          "ES residual on AnalyticFourWS (the recommended recipe)"),
+    Entry("ppo", "ppo.yaml", 300_000, "stable-baselines3 PPO from scratch"),
+    Entry("sac", "sac.yaml", 50_000, "stable-baselines3 SAC from scratch"),
+    Entry("tqc", "tqc.yaml", 30_000, "sb3-contrib TQC from scratch"),
+    Entry("ppo_lagrangian", "ppo_lagrangian.yaml", 300_000, "PPO-Lagrangian on info['cost'], limit 0.04 per step"),
+    Entry("ppo_residual", "ppo_residual.yaml", 300_000, "PPO on a residual x 0.5 on AnalyticFourWS"),
+    Entry("es_residual", "es_residual_multicar.yaml", 100_000_000,
+          "ES residual on AnalyticFourWS (the recommended recipe, a third of its budget)"),
 )
 
 
