@@ -20,6 +20,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "train": ("agents.train", "train an agent from a config (ES, PPO, SAC), or --resume a run"),
     "benchmark": ("agents.eval.benchmark", "the benchmark report: agents and baselines on the evaluation suite"),
     "heldout": ("agents.eval.heldout", "an agent against AnalyticFourWS on held-out training episodes"),
+    "offsuite": ("agents.eval.offsuite", "an agent against AnalyticFourWS on harsh maneuvers outside the benchmark"),
     "leaderboard": ("agents.eval.leaderboard", "standard algorithms and the baselines on FourWS-v0, several seeds"),
     "ship": ("agents.eval.ship", "copy a finished run into a shipped agent with its record"),
     "demo": ("agents.eval.demo", "seed 000's FWS vs 4WS demonstration (60 km/h, 86 deg step)"),
