@@ -145,11 +145,10 @@ def compare(agent_path: str | Path, vehicles: Sequence[str], seeds: Sequence[int
             names: Sequence[str] = tuple(MANEUVERS)) -> list[dict[str, Any]]:
     """One row per (vehicle, maneuver): the agent's and AnalyticFourWS's time outside S_c,
     spin-outs and yaw RMSE over ``seeds``, and the excess in points."""
+    from agents.loading import load_agent
     from fourws_gym.controllers import AnalyticFourWS
     from fourws_gym.evaluation import evaluate
     from fourws_gym.params import load_vehicle
-
-    from agents.loading import load_agent
 
     agent = load_agent(agent_path)
     actuators = "front_rear"
