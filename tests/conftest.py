@@ -3,11 +3,21 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 
 import numpy as np
 import pytest
 
+# This process compiles every kernel itself (none from numba's on-disk cache), so that kernels
+# compared in-process were compiled alike (fourws_gym/physics/_jit.py, CACHE). The variable is
+# read once, at the first import, and removed again so that the subprocesses the tests start
+# use the cache as a user's process does.
+os.environ["FOURWS_NUMBA_CACHE"] = "0"
+import fourws_gym
 from fourws_gym.params import VehicleParams, load_vehicle
+
+del os.environ["FOURWS_NUMBA_CACHE"]
+assert not fourws_gym.physics._jit.CACHE, "fourws_gym was imported before tests/conftest.py"
 
 
 @pytest.fixture(scope="session")

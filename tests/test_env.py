@@ -5,12 +5,10 @@ from __future__ import annotations
 import copy
 import inspect
 import math
-import os
 import pickle
 import subprocess
 import sys
 import warnings
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -488,53 +486,44 @@ def test_yaw_moment_observation_is_the_actuator_output() -> None:
     assert beyond > 0  # the body moment M_D does leave the actuator's range here
 
 
-_THREADS_SCRIPT = """
-import numba, numpy as np
-from fourws_gym.envs import FourWSVectorEnv
-from fourws_gym.task.core import PARALLEL_MIN_ENVS
-
-n = PARALLEL_MIN_ENVS + 37  # not a multiple of the block size
-actions = np.random.default_rng(4).uniform(-1.2, 1.2, (700, n, 3)).astype(np.float32)
-
-def run(threads, num_envs):
-    numba.set_num_threads(threads)
-    env = FourWSVectorEnv(num_envs, scenario="random", actuators="front_rear_yaw")
-    obs, _ = env.reset(seed=9)
-    rows = [obs]
-    for a in actions[:, :num_envs]:
-        obs, rew, term, trunc, info = env.step(a)
-        rows += [obs, rew, term, trunc, info["beta"], info["envelope_margin"]]
-    env.close()
-    return rows
-
-one, two = run(1, n), run(2, n)  # the serial kernel, the parallel one on two threads
-assert all(np.array_equal(a, b) for a, b in zip(one, two)), "one vs two threads"
-assert any(r.dtype == np.bool_ and r.any() for r in one)  # episodes ended and restarted
-small = run(2, 40)  # below the threshold: the serial kernel, the first 40 sub-envs (seeded 9 + i)
-assert all(np.array_equal(a[:40], b) for a, b in zip(one, small)), "40 sub-envs"
-print("ok")
-"""
-
-
-def test_the_parallel_step_gives_the_same_trajectories_with_one_or_two_threads(tmp_path: Path) -> None:
+def test_the_parallel_step_gives_the_same_trajectories_with_one_or_two_threads() -> None:
     """From PARALLEL_MIN_ENVS sub-envs on, the vector env steps on numba's threads in blocks of
     rows: observations, rewards, infos and autoresets are bit for bit those of one thread
-    (the serial kernel), and those of the serial kernel below the threshold, sub-env by sub-env.
+    (and of the serial kernel below the threshold, sub-env by sub-env).
 
-    In a fresh interpreter that compiles every kernel itself (an empty NUMBA_CACHE_DIR): with
-    the fast-math flags, numba's code for a kernel depends on whether its callees were
-    compiled in the same process (LLVM can inline them) or loaded from the on-disk cache (it
-    cannot), so a process that mixes the two can round one sub-env in a few hundred
-    differently in the last bit (seen after tests/test_controllers.py had filled part of the
-    cache; FOURWS_FASTMATH=0 does not show it). docs/performance.md, "Bit for bit", says
-    what this means for users."""
+    Both kernels compiled in this process (tests/conftest.py): with the fast-math flags, a
+    process that loaded some of their callees from numba's cache and compiled others can
+    round one sub-env in a few hundred differently in the last bit (docs/performance.md)."""
     import numba
+
+    from fourws_gym.task.core import PARALLEL_MIN_ENVS
+
+    n = PARALLEL_MIN_ENVS + 37  # not a multiple of the block size
+    rng = np.random.default_rng(4)
+    actions = rng.uniform(-1.2, 1.2, (700, n, 3)).astype(np.float32)
+
+    def run(threads: int, num_envs: int) -> list[np.ndarray]:
+        before = numba.get_num_threads()
+        numba.set_num_threads(threads)
+        try:
+            env = FourWSVectorEnv(num_envs, scenario="random", actuators="front_rear_yaw")
+            obs, _ = env.reset(seed=9)
+            rows = [obs]
+            for a in actions[:, :num_envs]:
+                obs, rew, term, trunc, info = env.step(a)
+                rows += [obs, rew, term, trunc, info["beta"], info["envelope_margin"]]
+            env.close()
+            return rows
+        finally:
+            numba.set_num_threads(before)
 
     if numba.config.NUMBA_NUM_THREADS < 2:
         pytest.skip("numba has one thread here")
-    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
-    out = subprocess.run([sys.executable, "-c", _THREADS_SCRIPT], capture_output=True, text=True, timeout=900, env=env)
-    assert out.returncode == 0 and out.stdout.strip().endswith("ok"), out.stderr[-3000:]
+    one, two = run(1, n), run(2, n)
+    assert all(np.array_equal(a, b) for a, b in zip(one, two))
+    assert any(r.dtype == np.bool_ and r.any() for r in one)  # episodes ended and restarted
+    small = run(2, 40)  # the serial kernel, the first 40 sub-envs (seeded 9 + i, as above)
+    assert all(np.array_equal(a[:40], b) for a, b in zip(one, small))
 
 
 def test_step_active_and_copy_rows_continue_a_sub_env_exactly() -> None:

@@ -26,6 +26,13 @@ F = TypeVar("F", bound=Callable[..., Any])
 FASTMATH: set[str] | bool = (
     {"nsz", "arcp", "contract", "reassoc"} if os.environ.get("FOURWS_FASTMATH", "1") == "1" else False
 )
+# FOURWS_NUMBA_CACHE=0 (read once, at the first import): this process compiles every kernel
+# itself and loads none from numba's on-disk cache. With the fast-math flags a kernel's machine
+# code depends on whether its callees were compiled in the same process (LLVM inlines them
+# and may fuse or reorder arithmetic across the call) or loaded from the cache (a plain call),
+# so two kernels that compute the same rows agree bit for bit only in a process that compiled
+# both the same way; the test suite compares kernels in-process and sets this (tests/conftest.py).
+CACHE: bool = os.environ.get("FOURWS_NUMBA_CACHE", "1") != "0"
 _PKG = Path(__file__).resolve().parent.parent
 
 
@@ -58,7 +65,7 @@ _drop_stale_caches()
 
 
 def jit(fn: F | None = None, *, inline: str = "never", parallel: bool = False, strict: bool = False) -> Any:
-    """``numba.njit(cache=True, fastmath=FASTMATH, inline=inline, parallel=parallel,
+    """``numba.njit(cache=CACHE, fastmath=FASTMATH, inline=inline, parallel=parallel,
     error_model="numpy")``: a float division by zero gives inf or NaN as in numpy (which the
     envs refuse, naming the quantity) instead of a ZeroDivisionError, and the division checks
     no longer keep loops from vectorizing;
@@ -66,6 +73,6 @@ def jit(fn: F | None = None, *, inline: str = "never", parallel: bool = False, s
     bit for bit (``contract`` fuses a x b + c into one rounding, ``reassoc`` reorders sums and
     products; helpers inlined into a strict kernel are compiled strict too)."""
     deco = njit(  # type: ignore[call-overload]
-        cache=True, fastmath=False if strict else FASTMATH, inline=inline, parallel=parallel, error_model="numpy"
+        cache=CACHE, fastmath=False if strict else FASTMATH, inline=inline, parallel=parallel, error_model="numpy"
     )
     return deco if fn is None else deco(fn)
