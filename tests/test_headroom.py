@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from agents.tools.headroom import _metrics, _OpenLoop, _Recorder, search
 from fourws_gym.controllers import AnalyticFourWS
@@ -49,3 +50,25 @@ def test_the_bounds_record_is_the_least_of_its_searches_per_seed(tmp_path) -> No
     assert case["bound"] == np.mean([p["bound"] for p in case["per_seed"]])
     assert read_bounds(tmp_path / "headroom.json") == {"sedan": {"friction_drop": case["bound"]}}
     assert read_bounds(tmp_path / "none.json") == {}
+
+
+def test_the_committed_bounds_record_matches_the_current_baseline() -> None:
+    """agents/results/headroom.json stores AnalyticFourWS's own time outside and yaw RMSE of
+    every (vehicle, case, noise seed) it searched: the current plant, envelope and baseline
+    must give them again, else the record is stale (rerun the command it names)."""
+    import json
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "agents" / "results" / "headroom.json"
+    record = json.loads(path.read_text())
+    checked = 0
+    for veh, cases in record["bounds"].items():
+        for case, c in cases.items():
+            for p in c["per_seed"]:
+                base = search(veh, case, p["seed"], population=2, elite=1, generations=0)["baseline"]
+                stale = f"{veh} {case} seed {p['seed']}: rerun `{record['command']}`"
+                assert base["time_outside"] == pytest.approx(p["baseline_time_outside"], abs=1e-12), stale
+                assert base["yaw_rmse"] == pytest.approx(p["baseline_yaw_rmse"], rel=1e-9), stale
+                assert p["bound"] <= p["baseline_time_outside"]
+                checked += 1
+    assert checked >= 6
