@@ -3,6 +3,7 @@ exact resume after SIGKILL, loading through agents.loading)."""
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import signal
@@ -17,8 +18,9 @@ import yaml
 
 from agents.common.config import config_dict
 from agents.common.validation import make_env
+from agents.es.fitness import member_fitness
 from agents.es.policy import MLPResidual, gate_for, init_theta, n_params
-from agents.es.train import member_fitness, settings
+from agents.es.settings import settings
 from agents.loading import load_agent
 from agents.train import load_config, main
 from fourws_gym.controllers import AnalyticFourWS
@@ -438,7 +440,7 @@ def test_compiled_population_residual_equals_the_numpy_definition(hidden: int, g
 def test_forked_population_fitness_is_the_full_one_bit_for_bit(tmp_path: Path, gates: dict, vehicle: object) -> None:  # type: ignore[type-arg]
     """Members simulated once per episode until the gate opens, then forked: the fitness, reward,
     time outside, spins and steps equal population_fitness's exactly, with fewer steps run."""
-    from agents.es.train import can_fork, population_fitness, population_fitness_forked
+    from agents.es.fitness import can_fork, population_fitness, population_fitness_forked
 
     env_kwargs = {**TINY_ES["env_kwargs"], "vehicle": vehicle,
                   "observe_innovation": "innovation_gate" in gates}
@@ -463,3 +465,65 @@ def test_forked_population_fitness_is_the_full_one_bit_for_bit(tmp_path: Path, g
     assert len(set(full["fitness"].tolist())) > 1  # the members differ
     if gates:
         assert float(forked["simulated"]) < float(full["simulated"])  # and fewer steps ran
+
+
+def test_member_slices_cover_the_population_once() -> None:
+    from agents.es.pool import member_slices
+
+    for population, workers in ((65, 2), (65, 3), (5, 8), (1, 2), (7, 1)):
+        sl = member_slices(population, workers)
+        assert len(sl) == min(workers, population)
+        assert sl[0][0] == 0 and sl[-1][1] == population
+        assert all(a[1] == b[0] for a, b in itertools.pairwise(sl))
+        assert all(hi > lo for lo, hi in sl)
+        assert max(hi - lo for lo, hi in sl) - min(hi - lo for lo, hi in sl) <= 1
+
+
+@pytest.mark.parametrize("workers", [2, 3])
+def test_population_split_over_processes_is_the_one_process_fitness_bit_for_bit(tmp_path: Path, workers: int) -> None:
+    """FitnessPool: the members in slices, each driven by its own forked process with one numba
+    thread, give population_fitness_forked's fitness, reward, time outside, spins and steps
+    exactly (on a two-vehicle curriculum with both gates, so the slices fork their own trunks)."""
+    from agents.es.fitness import population_fitness_forked
+    from agents.es.pool import FitnessPool
+
+    gates = {"residual_gate": [0.15, 0.35], "innovation_gate": [0.08, 0.2]}
+    env_kwargs = {**TINY_ES["env_kwargs"], "vehicle": ["sedan", "sedan_two_track"], "observe_innovation": True}
+    cfg = load_config(write(tmp_path, {**TINY_ES, "env_kwargs": env_kwargs,
+                                       "algo_kwargs": {**TINY_ES["algo_kwargs"], **gates}}))
+    P, E, hidden = 7, 4, 4
+    s = settings({**cfg.algo_kwargs, "hidden": hidden, "pairs": 3, "episodes": E})
+    rng = np.random.default_rng(3)
+    thetas = 0.8 * rng.standard_normal((P, n_params(17, hidden, 2)))
+    mu, sd = np.zeros(17), np.ones(17)
+    gate = gate_for((0.15, 0.35), 17, (0.08, 0.2))
+    env = make_env(cfg, P * E)
+    with FitnessPool(cfg, P, E, workers) as pool:
+        assert pool.workers == workers
+        for g in range(2):  # the workers keep their envs between generations
+            seeds = np.arange(E) + 5_000_100 + 10 * g
+            want = population_fitness_forked(env, thetas, mu, sd, s, 2, seeds, gate, cfg.objective)
+            got = pool(thetas, mu, sd, s, 2, seeds, gate, cfg.objective)
+            for key in ("fitness", "reward", "outside", "spin", "steps"):
+                np.testing.assert_array_equal(got[key], want[key], err_msg=key)
+            assert len(set(want["fitness"].tolist())) > 1
+        procs = pool.processes
+        assert len(procs) == workers - 1 and all(p.is_alive() for p in procs)
+    assert all(not p.is_alive() for p in procs)  # closed with the pool
+    env.close()
+
+
+def test_a_dead_es_worker_is_a_clear_error(tmp_path: Path) -> None:
+    from agents.es.pool import FitnessPool
+
+    cfg = load_config(write(tmp_path, TINY_ES))
+    s = settings(cfg.algo_kwargs)
+    P, E = s.population, s.episodes
+    thetas = np.zeros((P, n_params(16, s.hidden, 2)))
+    args = (np.zeros(16), np.ones(16), s, 2, np.arange(E) + 5_000_000)
+    with FitnessPool(cfg, P, E, 2) as pool:
+        pool(thetas, *args)
+        pool.processes[0].kill()
+        pool.processes[0].join()
+        with pytest.raises(RuntimeError, match="ES worker 1 .* died"):
+            pool(thetas, *args)

@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from agents.common.objective import Objective, episode_stats, is_better, validation_metrics
+from agents.es.fitness import population_fitness
 from agents.es.policy import init_theta
-from agents.es.train import ESSettings, population_fitness
+from agents.es.settings import ESSettings
 from agents.eval.heldout import figures
 from agents.tools.tune_analytic import OBJECTIVE, score_rollout
 

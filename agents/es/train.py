@@ -37,132 +37,37 @@ from __future__ import annotations
 import json
 import shutil
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from agents.common.config import ESConfig
-from agents.common.objective import EpisodeStats, Objective, is_better
+from agents.common.objective import is_better
 from agents.common.rundir import append_eval_row, atomic_path, plot_learning_curve, rewind_records
 from agents.common.validation import check_env, make_env, validate_policy
-from agents.es.policy import Gate, MLPResidual, gate_for, gate_values, init_theta, population_residual
-from fourws_gym.config import check_int, check_range, from_dict
+from agents.es.fitness import (
+    can_fork,
+    centered_ranks,
+    fitness_of_rollouts,
+    forked_rollouts,
+    member_fitness,
+    population_fitness,
+    population_fitness_forked,
+)
+from agents.es.policy import MLPResidual, gate_for, init_theta
+from agents.es.pool import FitnessPool, default_workers
+from agents.es.settings import ESSettings, settings
 from fourws_gym.mirror import mirror_observation
 
-__all__ = ["ESSettings", "check_config", "member_fitness", "population_fitness", "settings", "train_es"]
+__all__ = [
+    "ESSettings", "can_fork", "centered_ranks", "check_config", "fitness_of_rollouts", "forked_rollouts",
+    "member_fitness", "population_fitness", "population_fitness_forked", "settings", "train_es",
+]
 
 TRAIN_SEED = 5_000_000
 STATS_SEED = 9_000_000
 STATE_FILE = "es_state.npz"
-
-
-@dataclass(frozen=True)
-class ESSettings:
-    """ES settings: the ``algo_kwargs`` of an ``algo: es`` config.
-
-    :param hidden: hidden tanh units of the residual MLP (0: a linear residual)
-    :param pairs: antithetic pairs per generation (population 2 pairs + 1)
-    :param episodes: training episodes every member drives per generation
-    :param sigma: perturbation scale at the start (parameter units)
-    :param sigma_end: linear decay of sigma to this at total_timesteps (None: constant)
-    :param lr: Adam step size at the start
-    :param lr_end: linear decay of lr to this at total_timesteps (None: constant)
-    :param l2: decoupled weight decay on theta per generation (times lr)
-    :param stats_episodes: base-controller episodes for the observation statistics
-    :param cvar_fraction: a member's fitness is the mean over its worst ``cvar_fraction`` of
-        the generation's episodes (conditional value at risk; 1: the mean over all), so that
-        the search weighs the episodes where the car is near losing it
-    :param ignore_observations: FourWS-v0 observation names (:data:`fourws_gym.spec.FOURWS_OBS`)
-        the residual does not see: their scale is set to infinity, so their normalized input
-        is exactly 0 (e.g. ``[beta_hat]``: the EKF's sideslip, which a friction drop throws off
-        while the friction estimate lags)
-    :param cvar_weight: weight of the worst-``cvar_fraction`` mean in a member's fitness, the
-        rest on the mean over all episodes (1: CVaR alone), so that the search still sees the
-        easy episodes, where the residual should leave the base alone
-    :param residual_gate: (margin_full, margin_off): the residual is multiplied by
-        clip((margin_off - m) / (margin_off - margin_full), 0, 1) of the observed envelope
-        margin m (``envelope_margin_hat``, 1 - the largest estimated utilization): off far
-        inside S_c (m >= margin_off), whole near its edge (m <= margin_full); None: no gate.
-        Even in the mirror, so the residual stays mirror-symmetric
-    :param innovation_gate: (innovation_off, innovation_full) [m/s^2], with ``residual_gate``:
-        the gate also opens on the ECU's low-passed a_y innovation nu (``ay_innovation``),
-        gate = max(margin gate, clip((abs(nu) - innovation_off) / (innovation_full -
-        innovation_off), 0, 1)), so that right after a friction drop, while the friction
-        estimate still lags and the observed margin even grows (the EKF explains the lost grip
-        by a wrong sideslip), the residual acts; None: the margin gate alone
-    """
-
-    hidden: int = 16
-    pairs: int = 32
-    episodes: int = 32
-    sigma: float = 0.05
-    sigma_end: float | None = None
-    lr: float = 0.02
-    lr_end: float | None = None
-    l2: float = 0.0
-    stats_episodes: int = 256
-    cvar_fraction: float = 1.0
-    ignore_observations: tuple[str, ...] = ()
-    cvar_weight: float = 1.0
-    residual_gate: tuple[float, float] | None = None
-    innovation_gate: tuple[float, float] | None = None
-
-    def __post_init__(self) -> None:
-        from fourws_gym.spec import FOURWS_OBS_INNOVATION
-
-        for name in self.ignore_observations:
-            if name not in FOURWS_OBS_INNOVATION.names:
-                raise ValueError(
-                    f"ignore_observations: {name!r} is not an observation; valid: {list(FOURWS_OBS_INNOVATION.names)}"
-                )
-        check_int("hidden", self.hidden, 0, 1024)
-        check_int("pairs", self.pairs, 1, 4096)
-        check_int("episodes", self.episodes, 1, 4096)
-        check_range("sigma", self.sigma, 0.0, 10.0, low_inclusive=False)
-        check_range("lr", self.lr, 0.0, 10.0, low_inclusive=False)
-        if self.sigma_end is not None:
-            check_range("sigma_end", self.sigma_end, 0.0, 10.0, low_inclusive=False)
-        if self.lr_end is not None:
-            check_range("lr_end", self.lr_end, 0.0, 10.0)
-        check_range("l2", self.l2, 0.0, 1.0)
-        check_int("stats_episodes", self.stats_episodes, 1, 1 << 16)
-        check_range("cvar_fraction", self.cvar_fraction, 0.0, 1.0, low_inclusive=False)
-        check_range("cvar_weight", self.cvar_weight, 0.0, 1.0)
-        if self.residual_gate is not None:
-            if len(self.residual_gate) != 2:
-                raise ValueError(f"residual_gate={self.residual_gate!r} must be (margin_full, margin_off)")
-            check_range("residual_gate[0]", self.residual_gate[0], -1.0, 1.0)
-            check_range("residual_gate[1]", self.residual_gate[1], -1.0, 1.0)
-            if not self.residual_gate[0] < self.residual_gate[1]:
-                raise ValueError(
-                    f"residual_gate={tuple(self.residual_gate)!r} must be (margin_full, margin_off) "
-                    "with margin_full < margin_off"
-                )
-        if self.innovation_gate is not None:
-            if self.residual_gate is None:
-                raise ValueError("innovation_gate needs residual_gate (it widens the margin gate)")
-            if len(self.innovation_gate) != 2:
-                raise ValueError(
-                    f"innovation_gate={self.innovation_gate!r} must be (innovation_off, innovation_full) [m/s^2]"
-                )
-            check_range("innovation_gate[0]", self.innovation_gate[0], 0.0, 10.0)
-            check_range("innovation_gate[1]", self.innovation_gate[1], 0.0, 10.0)
-            if not self.innovation_gate[0] < self.innovation_gate[1]:
-                raise ValueError(
-                    f"innovation_gate={tuple(self.innovation_gate)!r} must be (innovation_off, "
-                    "innovation_full) with innovation_off < innovation_full"
-                )
-
-    @property
-    def population(self) -> int:
-        return 2 * self.pairs + 1
-
-
-def settings(algo_kwargs: dict[str, Any], where: str = "algo_kwargs") -> ESSettings:
-    """The validated :class:`ESSettings` of a config's ``algo_kwargs`` (unknown keys raise)."""
-    return from_dict(ESSettings, algo_kwargs, where)
 
 
 def check_config(cfg: ESConfig, where: str) -> None:
@@ -201,166 +106,6 @@ def observation_stats(cfg: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
     o = np.concatenate(log)
     o = np.concatenate([o, mirror_observation(o)])
     return o.mean(axis=0), o.std(axis=0) + 1.0e-3
-
-
-def population_fitness(
-    env: Any, thetas: np.ndarray, mu: np.ndarray, sd: np.ndarray, s: ESSettings, n_act: int, seeds: np.ndarray,
-    gate: Gate | None = None, objective: Objective | None = None,
-) -> dict[str, np.ndarray]:
-    """Every member drives the same episodes ``seeds`` in one batched env of P x E sub-envs;
-    each episode is scored by ``objective`` (default :class:`~agents.common.objective.Objective`).
-
-    :return: per member: ``fitness``, ``reward`` (per step), ``outside`` (share of steps),
-        ``spin`` (share of episodes) and ``steps`` (env steps driven)
-    """
-    P, E = len(thetas), len(seeds)
-    N = P * E
-    obs, _ = env.reset(seed=np.tile(seeds, P))
-    done = np.zeros(N, dtype=bool)
-    rew = np.zeros(N)
-    cost = np.zeros(N)
-    steps = np.zeros(N)
-    spin = np.zeros(N, dtype=bool)
-    while not done.all():
-        a = population_residual(thetas, obs.reshape(P, E, -1), mu, sd, s.hidden, n_act, gate)
-        obs, r, term, trunc, info = env.step(a.reshape(N, n_act).astype(np.float32))
-        live = ~done
-        rew += np.where(live, r, 0.0)
-        cost += np.where(live, info["cost"], 0.0)
-        steps += live
-        spin |= live & term
-        done |= term | trunc
-    return _fitness_of(rew, cost, steps, spin, P, E, s, objective, simulated=float(steps.sum()))
-
-
-def _fitness_of(
-    rew: np.ndarray, cost: np.ndarray, steps: np.ndarray, spin: np.ndarray, P: int, E: int, s: ESSettings,
-    objective: Objective | None, simulated: float,
-) -> dict[str, np.ndarray]:
-    stats = EpisodeStats(reward=rew, cost_steps=cost, steps=steps, spun=spin.astype(np.float64),
-                         yaw_sq_err=np.full(P * E, np.nan))
-    fit = (objective or Objective()).per_episode(stats).reshape(P, E)
-    return {
-        "fitness": member_fitness(fit, s.cvar_fraction, s.cvar_weight),
-        "reward": stats.reward_per_step.reshape(P, E).mean(axis=1),
-        "outside": cost.reshape(P, E).sum(axis=1) / steps.reshape(P, E).sum(axis=1),
-        "spin": spin.reshape(P, E).mean(axis=1),
-        "steps": steps.reshape(P, E).sum(axis=1),
-        "simulated": np.array(simulated),
-    }
-
-
-def can_fork(env: Any) -> bool:
-    """Whether :func:`population_fitness_forked` applies: the run's env stack is the residual
-    wrapper directly on FourWS-v0's vector env with its built-in reward (no user wrappers)."""
-    from fourws_gym.envs import FourWSVectorEnv
-    from fourws_gym.wrappers import ResidualAction
-
-    return isinstance(env, ResidualAction) and isinstance(env.env, FourWSVectorEnv) and env.env.builtin_reward
-
-
-def population_fitness_forked(
-    env: Any, thetas: np.ndarray, mu: np.ndarray, sd: np.ndarray, s: ESSettings, n_act: int, seeds: np.ndarray,
-    gate: Gate | None = None, objective: Objective | None = None,
-) -> dict[str, np.ndarray]:
-    """:func:`population_fitness`, bit for bit, simulating each episode once until the
-    residual's gate first opens on it.
-
-    Every member drives the same episodes with the same noise (common random numbers), and
-    while the gate is 0 the residual is exactly 0: until then all members' states are the
-    same. So member 0's sub-env of each episode runs alone (the trunk), and at the first step
-    where the gate opens on it, its state is copied into every other member's sub-env of that
-    episode (:meth:`~fourws_gym.envs.FourWSVectorEnv.copy_rows`), which from then on run on
-    their own (:meth:`~fourws_gym.envs.FourWSVectorEnv.step_active`). An episode that ends
-    before its gate opens is driven once for all members. The steps counted (``steps``) are
-    the members' steps, as in :func:`population_fitness`; ``simulated`` is what ran.
-
-    :param env: the run's env stack: :class:`~fourws_gym.wrappers.ResidualAction` on a
-        :class:`~fourws_gym.envs.FourWSVectorEnv` of P x E sub-envs (:func:`can_fork`)
-    """
-    from fourws_gym.controllers import GroupedPolicy
-    from fourws_gym.controllers.residual import compose_residual
-
-    raw, base, scale = env.env, env.base, env.scale
-    P, E = len(thetas), len(seeds)
-    N = P * E
-    obs, _ = env.reset(seed=np.tile(seeds, P))
-    obs = np.array(obs)
-    gate_row = np.zeros(0) if gate is None else np.asarray(gate, dtype=np.float64)
-    forked = np.zeros(E, dtype=bool)
-    active = np.zeros(N, dtype=bool)
-    active[:E] = True
-    done = np.zeros(N, dtype=bool)
-    rew = np.zeros(N)
-    cost = np.zeros(N)
-    steps = np.zeros(N)
-    spin = np.zeros(N, dtype=bool)
-    members = np.arange(1, P) * E
-    applied = np.zeros((N, n_act), dtype=np.float32)
-    simulated = 0.0
-    while not done.all():
-        # fork the episodes whose gate opens now (on the trunk's observation)
-        g = gate_values(obs[:E], gate_row)
-        fork = (g > 0.0) & ~forked & ~done[:E]
-        if fork.any():
-            src = np.repeat(np.flatnonzero(fork), P - 1)
-            dst = (members[None, :] + np.flatnonzero(fork)[:, None]).ravel()
-            src = np.tile(np.flatnonzero(fork), P - 1)
-            dst = (members[:, None] + np.flatnonzero(fork)[None, :]).ravel()
-            raw.copy_rows(src, dst)
-            obs[dst] = obs[src]
-            for arr in (rew, cost, steps):
-                arr[dst] = arr[src]
-            active[dst] = True
-            forked |= fork
-        rows = np.flatnonzero(active)
-        res = population_residual(thetas, obs.reshape(P, E, -1), mu, sd, s.hidden, n_act, gate)
-        a = res.reshape(N, n_act).astype(np.float32)
-        if isinstance(base, GroupedPolicy):
-            b = base.predict_rows(obs[rows], rows)
-        else:
-            b, _ = base.predict(obs[rows])
-        applied[rows] = compose_residual(b, np.asarray(a[rows], dtype=np.float64), scale)
-        obs, r, term, trunc, info = raw.step_active(applied, active)
-        simulated += rows.size
-        rew[rows] += r[rows]
-        cost[rows] += info["cost"][rows]
-        steps[rows] += 1.0
-        spin[rows] |= term[rows]
-        ended = rows[(term | trunc)[rows]]
-        done[ended] = True
-        active[ended] = False
-        # an episode that ended before its gate opened: every member's is the trunk's
-        trunk_end = ended[(ended < E) & ~forked[ended % E]]
-        if trunk_end.size:
-            dst = (members[:, None] + trunk_end[None, :]).ravel()
-            src = np.tile(trunk_end, P - 1)
-            for arr in (rew, cost, steps, spin, done):
-                arr[dst] = arr[src]
-    return _fitness_of(rew, cost, steps, spin, P, E, s, objective, simulated)
-
-
-def member_fitness(episode_fitness: np.ndarray, cvar_fraction: float = 1.0, cvar_weight: float = 1.0) -> np.ndarray:
-    """Each member's fitness from its episodes': ``cvar_weight`` x the mean over its worst
-    ``cvar_fraction`` of them (at least one) + (1 - ``cvar_weight``) x the mean over all.
-
-    :param episode_fitness: (P, E) per-member, per-episode fitness
-    :param cvar_fraction: share of the worst episodes averaged, (0, 1]
-    :param cvar_weight: weight of that worst-share mean, [0, 1]
-    :return: (P,)
-    """
-    worst = max(1, int(np.ceil(cvar_fraction * episode_fitness.shape[1])))
-    cvar = np.sort(episode_fitness, axis=1)[:, :worst].mean(axis=1)
-    if cvar_weight >= 1.0:
-        return cvar
-    return cvar_weight * cvar + (1.0 - cvar_weight) * episode_fitness.mean(axis=1)
-
-
-def centered_ranks(x: np.ndarray) -> np.ndarray:
-    """Ranks scaled to [-0.5, 0.5] (ties broken by order)."""
-    r = np.empty(len(x))
-    r[np.argsort(x, kind="stable")] = np.arange(len(x))
-    return r / max(len(x) - 1, 1) - 0.5
 
 
 def _schedule(start: float, end: float | None, frac: float) -> float:
@@ -432,7 +177,10 @@ def train_es(cfg: ESConfig, run: Path, resume: bool = False, progress_bar: bool 
         gen, num_timesteps, next_eval = 0, 0, 0
         best = {"score": None}
     gate = gate_for(s.residual_gate, len(mu), s.innovation_gate)
-    fitness = population_fitness_forked if can_fork(env) else population_fitness
+    # the members split over numba's thread count of processes (the same results for any count)
+    workers = min(default_workers(), s.population) if can_fork(env) else 1
+    pool = FitnessPool(cfg, s.population, s.episodes, workers) if workers > 1 else None
+    serial = population_fitness_forked if can_fork(env) else population_fitness
     writer = SummaryWriter(str(run / "tb" / "es"))
     bar = tqdm(total=cfg.total_timesteps, initial=min(num_timesteps, cfg.total_timesteps), unit="step",
                unit_scale=True, disable=not progress_bar, desc="ES")
@@ -451,46 +199,53 @@ def train_es(cfg: ESConfig, run: Path, resume: bool = False, progress_bar: bool 
             (run / "best" / "state.json").write_text(json.dumps({"num_timesteps": num_timesteps}))
             shutil.copy(run / "config.yaml", run / "best" / "config.yaml")
 
-    while True:
-        if num_timesteps >= next_eval:
-            evaluate()
-            while next_eval <= num_timesteps:
-                next_eval += cfg.eval_interval
-        if num_timesteps >= cfg.total_timesteps:
-            break
-        if time.monotonic() - last_save >= cfg.resume_interval_s:
-            _save_state(state_path, {
-                "theta": theta, "adam_m": m, "adam_v": v, "mu": mu, "sd": sd, "generation": gen,
-                "num_timesteps": num_timesteps, "next_eval": next_eval, "rng": rng.bit_generator.state,
-                "best": best,
-            })
-            last_save = time.monotonic()
-        gen += 1
-        frac = num_timesteps / cfg.total_timesteps
-        lr = _schedule(s.lr, s.lr_end, frac)
-        sigma = _schedule(s.sigma, s.sigma_end, frac)
-        seeds = TRAIN_SEED + (cfg.seed * 1_000_000 + gen) * s.episodes + np.arange(s.episodes, dtype=np.int64)
-        eps = rng.standard_normal((s.pairs, theta.size))
-        thetas = np.concatenate([theta + sigma * eps, theta - sigma * eps, theta[None]])
-        res = fitness(env, thetas, mu, sd, s, n_act, seeds, gate, cfg.objective)
-        w = centered_ranks(res["fitness"][:-1])
-        grad = ((w[: s.pairs] - w[s.pairs :])[:, None] * eps).sum(axis=0) / (2 * s.pairs * sigma)
-        m = 0.9 * m + 0.1 * grad
-        v = 0.999 * v + 0.001 * grad**2
-        step = lr * (m / (1 - 0.9**gen)) / (np.sqrt(v / (1 - 0.999**gen)) + 1e-8)
-        theta = theta + step - lr * s.l2 * theta
-        n = int(res["steps"].sum())
-        num_timesteps += n
-        bar.update(n)
-        for k in ("fitness", "reward", "outside", "spin"):
-            writer.add_scalar(f"es/centre_{k}", float(res[k][-1]), num_timesteps)
-            writer.add_scalar(f"es/population_{k}_mean", float(res[k][:-1].mean()), num_timesteps)
-        writer.add_scalar("es/population_fitness_spread", float(res["fitness"][:-1].std()), num_timesteps)
-        writer.add_scalar("es/theta_norm", float(np.linalg.norm(theta)), num_timesteps)
-        writer.add_scalar("es/lr", lr, num_timesteps)
-        writer.add_scalar("es/sigma", sigma, num_timesteps)
-        writer.add_scalar("time/wall_s", time.time() - t0, num_timesteps)
-        writer.add_scalar("es/simulated_share", float(res["simulated"]) / max(n, 1), num_timesteps)
+    try:
+        while True:
+            if num_timesteps >= next_eval:
+                evaluate()
+                while next_eval <= num_timesteps:
+                    next_eval += cfg.eval_interval
+            if num_timesteps >= cfg.total_timesteps:
+                break
+            if time.monotonic() - last_save >= cfg.resume_interval_s:
+                _save_state(state_path, {
+                    "theta": theta, "adam_m": m, "adam_v": v, "mu": mu, "sd": sd, "generation": gen,
+                    "num_timesteps": num_timesteps, "next_eval": next_eval, "rng": rng.bit_generator.state,
+                    "best": best,
+                })
+                last_save = time.monotonic()
+            gen += 1
+            frac = num_timesteps / cfg.total_timesteps
+            lr = _schedule(s.lr, s.lr_end, frac)
+            sigma = _schedule(s.sigma, s.sigma_end, frac)
+            seeds = TRAIN_SEED + (cfg.seed * 1_000_000 + gen) * s.episodes + np.arange(s.episodes, dtype=np.int64)
+            eps = rng.standard_normal((s.pairs, theta.size))
+            thetas = np.concatenate([theta + sigma * eps, theta - sigma * eps, theta[None]])
+            if pool is not None:
+                res = pool(thetas, mu, sd, s, n_act, seeds, gate, cfg.objective)
+            else:
+                res = serial(env, thetas, mu, sd, s, n_act, seeds, gate, cfg.objective)
+            w = centered_ranks(res["fitness"][:-1])
+            grad = ((w[: s.pairs] - w[s.pairs :])[:, None] * eps).sum(axis=0) / (2 * s.pairs * sigma)
+            m = 0.9 * m + 0.1 * grad
+            v = 0.999 * v + 0.001 * grad**2
+            step = lr * (m / (1 - 0.9**gen)) / (np.sqrt(v / (1 - 0.999**gen)) + 1e-8)
+            theta = theta + step - lr * s.l2 * theta
+            n = int(res["steps"].sum())
+            num_timesteps += n
+            bar.update(n)
+            for k in ("fitness", "reward", "outside", "spin"):
+                writer.add_scalar(f"es/centre_{k}", float(res[k][-1]), num_timesteps)
+                writer.add_scalar(f"es/population_{k}_mean", float(res[k][:-1].mean()), num_timesteps)
+            writer.add_scalar("es/population_fitness_spread", float(res["fitness"][:-1].std()), num_timesteps)
+            writer.add_scalar("es/theta_norm", float(np.linalg.norm(theta)), num_timesteps)
+            writer.add_scalar("es/lr", lr, num_timesteps)
+            writer.add_scalar("es/sigma", sigma, num_timesteps)
+            writer.add_scalar("time/wall_s", time.time() - t0, num_timesteps)
+            writer.add_scalar("es/simulated_share", float(res["simulated"]) / max(n, 1), num_timesteps)
+    finally:
+        if pool is not None:
+            pool.close()
     bar.close()
     writer.close()
     env.close()

@@ -17,7 +17,9 @@ noisy):
   numpy law (``predict_reference``), observations/s;
 * the ES training loop of the recommended recipe (``configs/train/es_residual_multicar.yaml``:
   65 members x 32 episodes, the shipped agent's parameters perturbed), member env-steps/s of a
-  whole generation, on 1 and 2 cores;
+  whole generation: on one core, on 2 cores with numba's threads, and on 2 cores with the
+  members split over 2 processes (:class:`agents.es.pool.FitnessPool`, what ``fourws train``
+  does);
 * stable-baselines3 PPO (8 sub-envs, n_steps 256, 10 epochs) on FourWS-v0 and on Gymnasium's
   Pendulum-v1 with the same settings, env steps/s of ``learn``;
 * highway-env ``lane-keeping-v0`` and Gymnasium ``CartPole-v1`` (single), and CartPole's
@@ -158,14 +160,19 @@ def analytic_rate(n: int, repeats: int, min_time: float, reference: bool = False
     return _median_rate(run, repeats, min_time)
 
 
-def es_loop_rate(repeats: int) -> float | None:
+def es_loop_rate(repeats: int, workers: int = 1) -> float | None:
     """Member env-steps/s of one generation of the recommended ES recipe (None without the
-    checkout's configs/)."""
+    checkout's configs/): in this process (``workers`` = 1, on numba's threads), or with the
+    members split over ``workers`` processes (:class:`agents.es.pool.FitnessPool`, what
+    ``fourws train`` does on several cores)."""
     from pathlib import Path
 
     from agents.common.validation import make_env
+    from agents.es.fitness import population_fitness_forked
     from agents.es.policy import MLPResidual
-    from agents.es.train import TRAIN_SEED, population_fitness_forked, settings
+    from agents.es.pool import FitnessPool
+    from agents.es.settings import settings
+    from agents.es.train import TRAIN_SEED
     from agents.loading import PRETRAINED
     from agents.train import load_config
 
@@ -178,13 +185,22 @@ def es_loop_rate(repeats: int) -> float | None:
     pol = MLPResidual.load(PRETRAINED / "es_residual_multicar_sedan")
     eps = np.random.default_rng(0).standard_normal((s.pairs, pol.theta.size))
     thetas = np.concatenate([pol.theta + s.sigma * eps, pol.theta - s.sigma * eps, pol.theta[None]])
+    pool = FitnessPool(cfg, s.population, s.episodes, workers) if workers > 1 else None
     rates = []
-    for k in range(repeats):
-        seeds = TRAIN_SEED + (100 + k) * s.episodes + np.arange(s.episodes)
-        t0 = time.perf_counter()
-        res = population_fitness_forked(env, thetas, pol.mu, pol.sd, s, 2, seeds, pol.gate, cfg.objective)
-        rates.append(float(res["steps"].sum()) / (time.perf_counter() - t0))
-    env.close()
+    try:
+        for k in range(repeats + (1 if pool else 0)):  # a pool's first generation starts its workers
+            seeds = TRAIN_SEED + (100 + k) * s.episodes + np.arange(s.episodes)
+            t0 = time.perf_counter()
+            if pool is not None:
+                res = pool(thetas, pol.mu, pol.sd, s, 2, seeds, pol.gate, cfg.objective)
+            else:
+                res = population_fitness_forked(env, thetas, pol.mu, pol.sd, s, 2, seeds, pol.gate, cfg.objective)
+            if pool is None or k > 0:
+                rates.append(float(res["steps"].sum()) / (time.perf_counter() - t0))
+    finally:
+        if pool is not None:
+            pool.close()
+        env.close()
     return statistics.median(rates)
 
 
@@ -273,7 +289,10 @@ def run(args: argparse.Namespace) -> int:
         if not args.quick:
             es2 = es_loop_rate(max(2, r // 2))
             if es2 is not None:
-                rows.append((f"ES training loop (recommended recipe), {cores} cores", "member env-steps/s", es2))
+                rows.append((f"ES training loop, {cores} cores, numba threads", "member env-steps/s", es2))
+            esp = es_loop_rate(max(2, r // 2), workers=cores)
+            if esp is not None:
+                rows.append((f"ES training loop, {cores} processes (fourws train)", "member env-steps/s", esp))
     print(f"medians of {r} runs of >= {t} s; one CPU core unless a row says otherwise")
     print(f"| {'what':52s} | {'unit':18s} | {'median':>12s} |")
     print(f"|{'-' * 54}|{'-' * 20}|{'-' * 14}|")

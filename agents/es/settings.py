@@ -1,0 +1,117 @@
+"""The ``algo_kwargs`` of an ``algo: es`` config (:class:`ESSettings`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from fourws_gym.config import check_int, check_range, from_dict
+
+__all__ = ["ESSettings", "settings"]
+
+
+@dataclass(frozen=True)
+class ESSettings:
+    """ES settings: the ``algo_kwargs`` of an ``algo: es`` config.
+
+    :param hidden: hidden tanh units of the residual MLP (0: a linear residual)
+    :param pairs: antithetic pairs per generation (population 2 pairs + 1)
+    :param episodes: training episodes every member drives per generation
+    :param sigma: perturbation scale at the start (parameter units)
+    :param sigma_end: linear decay of sigma to this at total_timesteps (None: constant)
+    :param lr: Adam step size at the start
+    :param lr_end: linear decay of lr to this at total_timesteps (None: constant)
+    :param l2: decoupled weight decay on theta per generation (times lr)
+    :param stats_episodes: base-controller episodes for the observation statistics
+    :param cvar_fraction: a member's fitness is the mean over its worst ``cvar_fraction`` of
+        the generation's episodes (conditional value at risk; 1: the mean over all), so that
+        the search weighs the episodes where the car is near losing it
+    :param ignore_observations: FourWS-v0 observation names (:data:`fourws_gym.spec.FOURWS_OBS`)
+        the residual does not see: their scale is set to infinity, so their normalized input
+        is exactly 0 (e.g. ``[beta_hat]``: the EKF's sideslip, which a friction drop throws off
+        while the friction estimate lags)
+    :param cvar_weight: weight of the worst-``cvar_fraction`` mean in a member's fitness, the
+        rest on the mean over all episodes (1: CVaR alone), so that the search still sees the
+        easy episodes, where the residual should leave the base alone
+    :param residual_gate: (margin_full, margin_off): the residual is multiplied by
+        clip((margin_off - m) / (margin_off - margin_full), 0, 1) of the observed envelope
+        margin m (``envelope_margin_hat``, 1 - the largest estimated utilization): off far
+        inside S_c (m >= margin_off), whole near its edge (m <= margin_full); None: no gate.
+        Even in the mirror, so the residual stays mirror-symmetric
+    :param innovation_gate: (innovation_off, innovation_full) [m/s^2], with ``residual_gate``:
+        the gate also opens on the ECU's low-passed a_y innovation nu (``ay_innovation``),
+        gate = max(margin gate, clip((abs(nu) - innovation_off) / (innovation_full -
+        innovation_off), 0, 1)), so that right after a friction drop, while the friction
+        estimate still lags and the observed margin even grows (the EKF explains the lost grip
+        by a wrong sideslip), the residual acts; None: the margin gate alone
+    """
+
+    hidden: int = 16
+    pairs: int = 32
+    episodes: int = 32
+    sigma: float = 0.05
+    sigma_end: float | None = None
+    lr: float = 0.02
+    lr_end: float | None = None
+    l2: float = 0.0
+    stats_episodes: int = 256
+    cvar_fraction: float = 1.0
+    ignore_observations: tuple[str, ...] = ()
+    cvar_weight: float = 1.0
+    residual_gate: tuple[float, float] | None = None
+    innovation_gate: tuple[float, float] | None = None
+
+    def __post_init__(self) -> None:
+        from fourws_gym.spec import FOURWS_OBS_INNOVATION
+
+        for name in self.ignore_observations:
+            if name not in FOURWS_OBS_INNOVATION.names:
+                raise ValueError(
+                    f"ignore_observations: {name!r} is not an observation; valid: {list(FOURWS_OBS_INNOVATION.names)}"
+                )
+        check_int("hidden", self.hidden, 0, 1024)
+        check_int("pairs", self.pairs, 1, 4096)
+        check_int("episodes", self.episodes, 1, 4096)
+        check_range("sigma", self.sigma, 0.0, 10.0, low_inclusive=False)
+        check_range("lr", self.lr, 0.0, 10.0, low_inclusive=False)
+        if self.sigma_end is not None:
+            check_range("sigma_end", self.sigma_end, 0.0, 10.0, low_inclusive=False)
+        if self.lr_end is not None:
+            check_range("lr_end", self.lr_end, 0.0, 10.0)
+        check_range("l2", self.l2, 0.0, 1.0)
+        check_int("stats_episodes", self.stats_episodes, 1, 1 << 16)
+        check_range("cvar_fraction", self.cvar_fraction, 0.0, 1.0, low_inclusive=False)
+        check_range("cvar_weight", self.cvar_weight, 0.0, 1.0)
+        if self.residual_gate is not None:
+            if len(self.residual_gate) != 2:
+                raise ValueError(f"residual_gate={self.residual_gate!r} must be (margin_full, margin_off)")
+            check_range("residual_gate[0]", self.residual_gate[0], -1.0, 1.0)
+            check_range("residual_gate[1]", self.residual_gate[1], -1.0, 1.0)
+            if not self.residual_gate[0] < self.residual_gate[1]:
+                raise ValueError(
+                    f"residual_gate={tuple(self.residual_gate)!r} must be (margin_full, margin_off) "
+                    "with margin_full < margin_off"
+                )
+        if self.innovation_gate is not None:
+            if self.residual_gate is None:
+                raise ValueError("innovation_gate needs residual_gate (it widens the margin gate)")
+            if len(self.innovation_gate) != 2:
+                raise ValueError(
+                    f"innovation_gate={self.innovation_gate!r} must be (innovation_off, innovation_full) [m/s^2]"
+                )
+            check_range("innovation_gate[0]", self.innovation_gate[0], 0.0, 10.0)
+            check_range("innovation_gate[1]", self.innovation_gate[1], 0.0, 10.0)
+            if not self.innovation_gate[0] < self.innovation_gate[1]:
+                raise ValueError(
+                    f"innovation_gate={tuple(self.innovation_gate)!r} must be (innovation_off, "
+                    "innovation_full) with innovation_off < innovation_full"
+                )
+
+    @property
+    def population(self) -> int:
+        return 2 * self.pairs + 1
+
+
+def settings(algo_kwargs: dict[str, Any], where: str = "algo_kwargs") -> ESSettings:
+    """The validated :class:`ESSettings` of a config's ``algo_kwargs`` (unknown keys raise)."""
+    return from_dict(ESSettings, algo_kwargs, where)
