@@ -337,6 +337,45 @@ def test_innovation_gate_opens_the_residual_on_a_large_innovation(tmp_path: Path
         gate_for((0.3, 0.5), len(FOURWS_OBS), (0.08, 0.2))
 
 
+def test_yaw_error_gate_opens_the_residual_while_the_car_lags_the_driver(tmp_path: Path) -> None:
+    """``yaw_error_gate: [0.1, 0.25]``: gate = max(margin gate, innovation gate, clip((|r_ref -
+    r| - 0.1) / 0.15, 0, 1)) of the observed yaw-rate reference and estimate; far inside S_c a
+    large gap alone opens it (a steering reversal the car has not followed yet); without the
+    innovation gate the innovation plays no part; mirror symmetric; saved and loaded; it needs
+    the margin gate and an increasing range."""
+    from fourws_gym.spec import FOURWS_OBS_INNOVATION as SPEC
+
+    rng = np.random.default_rng(5)
+    n_obs, n_act = len(SPEC), 2
+    theta = rng.standard_normal(n_params(n_obs, 8, n_act))
+    mu, sd = np.zeros(n_obs), np.ones(n_obs)
+    plain = MLPResidual(theta, 8, mu, sd, n_act)
+    gated = MLPResidual(theta, 8, mu, sd, n_act, gate_for((0.3, 0.5), n_obs, None, (0.1, 0.25)))
+    obs = rng.uniform(-1.0, 1.0, (64, n_obs))
+    k, j = SPEC.index("envelope_margin_hat"), SPEC.index("ay_innovation")
+    i_ref, i_r = SPEC.index("yaw_rate_ref"), SPEC.index("yaw_rate_hat")
+    obs[:, k] = np.where(np.arange(64) % 2 == 0, 0.9, 0.4)
+    obs[:, j] = 5.0  # a huge innovation: no gate of its own here
+    obs[:, i_r] = 0.2
+    obs[:, i_ref] = 0.2 + np.linspace(-0.4, 0.4, 64) / SPEC.scales[i_ref]
+    a, g = plain.predict(obs)[0], gated.predict(obs)[0]
+    err = np.abs(obs[:, i_ref] - obs[:, i_r]) * SPEC.scales[i_r]
+    factor = np.maximum(np.clip((0.5 - obs[:, k]) / 0.2, 0.0, 1.0), np.clip((err - 0.1) / 0.15, 0.0, 1.0))
+    np.testing.assert_allclose(g, a * factor[:, None], rtol=1e-6, atol=1e-7)
+    far = obs[:, k] > 0.5
+    assert np.all(g[far & (err <= 0.1)] == 0.0) and (far & (err <= 0.1)).any()
+    np.testing.assert_allclose(g[far & (err >= 0.25)], a[far & (err >= 0.25)], rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(gated.predict(mirror_observation(obs))[0], -g, atol=1e-7)
+    gated.save(tmp_path)
+    np.testing.assert_array_equal(MLPResidual.load(tmp_path).predict(obs)[0], g)
+    with pytest.raises(ValueError, match="yaw_error_gate needs residual_gate"):
+        settings({"yaw_error_gate": [0.1, 0.25]})
+    with pytest.raises(ValueError, match="error_off < error_full"):
+        settings({"residual_gate": [0.3, 0.5], "yaw_error_gate": [0.25, 0.1]})
+    s = settings({"residual_gate": [0.3, 0.5], "yaw_error_gate": [0.1, 0.25]})
+    assert len(gate_for(s.residual_gate, n_obs, s.innovation_gate, s.yaw_error_gate) or ()) == 11
+
+
 def test_es_trains_on_the_innovation_observation(tmp_path: Path) -> None:
     """``env_kwargs.observe_innovation: true`` with the innovation gate: the run's policy reads 17
     components, and a policy of the wrong width is a clear error, not a broadcast."""
@@ -401,7 +440,9 @@ def test_vehicle_list_longer_than_the_sub_envs_is_refused() -> None:
 
 
 @pytest.mark.parametrize("hidden", [0, 4, 16])
-@pytest.mark.parametrize("gate_kind", ["none", "margin", "margin+innovation"])
+@pytest.mark.parametrize(
+    "gate_kind", ["none", "margin", "margin+innovation", "margin+yaw_error", "margin+innovation+yaw_error"]
+)
 def test_compiled_population_residual_equals_the_numpy_definition(hidden: int, gate_kind: str) -> None:
     """The ES batch's compiled forward pass (one pass over the rows: normalization, both MLP
     passes sharing W1's even and odd partial sums, the mirror, the gate, rows gated to 0
@@ -420,13 +461,15 @@ def test_compiled_population_residual_equals_the_numpy_definition(hidden: int, g
     mu[FOURWS_OBS_INNOVATION.mirror_signs < 0] = 0.0
     sd[0] = np.inf
     gate = {"none": None, "margin": gate_for((0.15, 0.35), n_obs),
-            "margin+innovation": gate_for((0.15, 0.35), n_obs, (0.08, 0.2))}[gate_kind]
+            "margin+innovation": gate_for((0.15, 0.35), n_obs, (0.08, 0.2)),
+            "margin+yaw_error": gate_for((0.15, 0.35), n_obs, None, (0.1, 0.25)),
+            "margin+innovation+yaw_error": gate_for((0.15, 0.35), n_obs, (0.08, 0.2), (0.1, 0.25))}[gate_kind]
     got = population_residual(thetas, obs, mu, sd, hidden, n_act, gate)
     want = population_residual_reference(thetas, obs.astype(np.float64), mu, sd, hidden, n_act, gate)
     np.testing.assert_allclose(got, want, rtol=0.0, atol=1e-12)
     assert np.abs(want).max() > 0.05  # the residual acts
     if gate is not None:
-        assert (want[:, ::2] == 0.0).all() or gate_kind == "margin+innovation"
+        assert (want[:, ::2] == 0.0).all() or gate_kind != "margin"
 
 
 @pytest.mark.parametrize(

@@ -75,10 +75,13 @@ Gate = tuple[float, ...]
 
 
 def gate_for(
-    residual_gate: tuple[float, float] | None, n_obs: int, innovation_gate: tuple[float, float] | None = None
+    residual_gate: tuple[float, float] | None, n_obs: int, innovation_gate: tuple[float, float] | None = None,
+    yaw_error_gate: tuple[float, float] | None = None,
 ) -> Gate | None:
-    """The gate of :attr:`ESSettings.residual_gate` (and :attr:`ESSettings.innovation_gate`)
-    on FourWS-v0's observation layout."""
+    """The gate of :attr:`ESSettings.residual_gate` (and :attr:`ESSettings.innovation_gate`,
+    :attr:`ESSettings.yaw_error_gate`) on FourWS-v0's observation layout: (margin index, full,
+    off), then (innovation index or -1, off, full), then (r_ref index, r index, their scale
+    [rad/s per unit], off, full)."""
     if residual_gate is None:
         return None
     from fourws_gym.spec import fourws_observation_spec
@@ -95,6 +98,14 @@ def gate_for(
                 "env_kwargs observe_innovation: true"
             )
         gate += (spec.index("ay_innovation"), float(innovation_gate[0]), float(innovation_gate[1]))
+    if yaw_error_gate is not None:
+        if innovation_gate is None:
+            gate += (-1.0, 0.0, 1.0)
+        i_ref, i_r = spec.index("yaw_rate_ref"), spec.index("yaw_rate_hat")
+        scale = spec.scales[i_r]
+        if scale is None or spec.scales[i_ref] != scale:
+            raise ValueError("yaw_error_gate: r_ref and r must share their observation scale")
+        gate += (i_ref, i_r, float(scale), float(yaw_error_gate[0]), float(yaw_error_gate[1]))
     return gate
 
 
@@ -104,9 +115,13 @@ def gate_factor(obs: np.ndarray, gate: Gate | None) -> np.ndarray | float:
         return 1.0
     i, full, off = int(gate[0]), gate[1], gate[2]
     g = np.clip((off - obs[..., i : i + 1]) / (off - full), 0.0, 1.0)
-    if len(gate) == 6:
+    if len(gate) >= 6 and gate[3] >= 0:
         j, n_off, n_full = int(gate[3]), gate[4], gate[5]
         g = np.maximum(g, np.clip((np.abs(obs[..., j : j + 1]) - n_off) / (n_full - n_off), 0.0, 1.0))
+    if len(gate) == 11:
+        k_ref, k_r, scale, e_off, e_full = int(gate[6]), int(gate[7]), gate[8], gate[9], gate[10]
+        err = np.abs(obs[..., k_ref : k_ref + 1] - obs[..., k_r : k_r + 1]) * scale
+        g = np.maximum(g, np.clip((err - e_off) / (e_full - e_off), 0.0, 1.0))
     return g
 
 
@@ -136,9 +151,12 @@ def _gate(obs: np.ndarray, i: int, gate: np.ndarray) -> float:
     g = 1.0
     if gate.shape[0] >= 3:
         g = min(max((gate[2] - obs[i, int(gate[0])]) / (gate[2] - gate[1]), 0.0), 1.0)
-        if gate.shape[0] == 6:
+        if gate.shape[0] >= 6 and gate[3] >= 0.0:
             gi = min(max((abs(obs[i, int(gate[3])]) - gate[4]) / (gate[5] - gate[4]), 0.0), 1.0)
             g = max(g, gi)
+        if gate.shape[0] == 11:
+            err = abs(obs[i, int(gate[6])] - obs[i, int(gate[7])]) * gate[8]
+            g = max(g, min(max((err - gate[9]) / (gate[10] - gate[9]), 0.0), 1.0))
     return g
 
 
@@ -270,8 +288,10 @@ class MLPResidual:
         self, theta: np.ndarray, hidden: int, mu: np.ndarray, sd: np.ndarray, n_act: int, gate: Gate | None = None
     ) -> None:
         self.theta = np.asarray(theta, dtype=np.float64)
-        if gate is not None and len(gate) not in (3, 6):
-            raise ValueError(f"gate={gate!r} must have 3 entries (margin) or 6 (margin and innovation)")
+        if gate is not None and len(gate) not in (3, 6, 11):
+            raise ValueError(
+                f"gate={gate!r} must have 3 entries (margin), 6 (and innovation) or 11 (and yaw error): gate_for"
+            )
         self.gate: Gate | None = None if gate is None else tuple(float(g) for g in gate)
         self.hidden, self.n_act = int(hidden), int(n_act)
         self.mu, self.sd = np.asarray(mu, dtype=np.float64), np.asarray(sd, dtype=np.float64)

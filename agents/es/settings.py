@@ -44,6 +44,13 @@ class ESSettings:
         innovation_off), 0, 1)), so that right after a friction drop, while the friction
         estimate still lags and the observed margin even grows (the EKF explains the lost grip
         by a wrong sideslip), the residual acts; None: the margin gate alone
+    :param yaw_error_gate: (error_off, error_full) [rad/s], with ``residual_gate``: the gate
+        also opens on the gap between the driver's yaw-rate reference and the estimated yaw rate
+        (observations ``yaw_rate_ref`` and ``yaw_rate_hat``), gate = max(..., clip((|r_ref -
+        r| - error_off) / (error_full - error_off), 0, 1)), so that the residual can act while
+        the driver reverses the steer and the car has not answered yet, still well inside S_c,
+        where the margin gate is shut (the foresight bound on a sine with dwell is reached by
+        moving the rear steer toward the new side before the car leaves S_c); None: off
     """
 
     hidden: int = 16
@@ -60,6 +67,7 @@ class ESSettings:
     cvar_weight: float = 1.0
     residual_gate: tuple[float, float] | None = None
     innovation_gate: tuple[float, float] | None = None
+    yaw_error_gate: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         from fourws_gym.spec import FOURWS_OBS_INNOVATION
@@ -91,6 +99,18 @@ class ESSettings:
                 raise ValueError(
                     f"residual_gate={tuple(self.residual_gate)!r} must be (margin_full, margin_off) "
                     "with margin_full < margin_off"
+                )
+        if self.yaw_error_gate is not None:
+            if self.residual_gate is None:
+                raise ValueError("yaw_error_gate needs residual_gate (it widens the margin gate)")
+            if len(self.yaw_error_gate) != 2:
+                raise ValueError(f"yaw_error_gate={self.yaw_error_gate!r} must be (error_off, error_full) [rad/s]")
+            check_range("yaw_error_gate[0]", self.yaw_error_gate[0], 0.0, 10.0)
+            check_range("yaw_error_gate[1]", self.yaw_error_gate[1], 0.0, 10.0)
+            if not self.yaw_error_gate[0] < self.yaw_error_gate[1]:
+                raise ValueError(
+                    f"yaw_error_gate={tuple(self.yaw_error_gate)!r} must be (error_off, error_full) "
+                    "with error_off < error_full"
                 )
         if self.innovation_gate is not None:
             if self.residual_gate is None:

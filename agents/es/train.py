@@ -176,7 +176,7 @@ def train_es(cfg: ESConfig, run: Path, resume: bool = False, progress_bar: bool 
         m, v = np.zeros_like(theta), np.zeros_like(theta)
         gen, num_timesteps, next_eval = 0, 0, 0
         best = {"score": None}
-    gate = gate_for(s.residual_gate, len(mu), s.innovation_gate)
+    gate = gate_for(s.residual_gate, len(mu), s.innovation_gate, s.yaw_error_gate)
     # the members split over numba's thread count of processes (the same results for any count)
     workers = min(default_workers(), s.population) if can_fork(env) else 1
     pool = FitnessPool(cfg, s.population, s.episodes, workers) if workers > 1 else None
