@@ -41,19 +41,23 @@ CU_DROP_SHARE = 13
 CU_LEVEL_MIN = 14
 CU_LEVEL_MAX = 15
 CU_LEVEL_SKEW = 16
-NCU = 17
+CU_PROFILE = 17  # 6 cumulative shares: the draw's thresholds between the 7 profile kinds
+NCU = 23
+
+PROFILES = ("straight", "fast_ramp", "slow_ramp", "sine", "sine_with_dwell", "single_sine", "multisine")
+DEFAULT_PROFILE_SHARES = (0.05, 0.2, 0.1, 0.15, 0.15, 0.15, 0.2)
 
 
 @dataclass(frozen=True)
 class Curriculum:
     """Distribution of the random training scenarios (``scenario="random"``).
 
-    Driver input: 5 % straight, 20 % ramp-steps at 200-500 deg/s, 10 % slow ramps at 10-50
-    deg/s, 15 % sines 0.2-1.5 Hz, 15 % sine-with-dwell 0.5-0.9 Hz (dwell 0.25-0.75 s), 15 %
-    one-period sines 0.3-1.0 Hz (lane-change-like), 20 % smooth multisines (4 components
-    0.1-1.5 Hz); amplitude ``lo + (hi - lo) u^skew`` (u uniform; ``steer_level`` = (lo, hi),
-    ``steer_level_skew``; default 0.2 + 4.3 u^2) x the steering-wheel angle whose linear
-    steady state reaches mu g: by default median 1.3x, up to 4.5x (FMVSS 126's largest
+    Driver input (shares ``profile_shares``, by default): 5 % straight, 20 % ramp-steps at
+    200-500 deg/s, 10 % slow ramps at 10-50 deg/s, 15 % sines 0.2-1.5 Hz, 15 % sine-with-dwell
+    0.5-0.9 Hz (dwell 0.25-0.75 s), 15 % one-period sines 0.3-1.0 Hz (lane-change-like), 20 %
+    smooth multisines (4 components 0.1-1.5 Hz); amplitude ``lo + (hi - lo) u^skew`` (u
+    uniform; ``steer_level`` = (lo, hi), ``steer_level_skew``; default 0.2 + 4.3 u^2) x the
+    steering-wheel angle whose linear steady state reaches mu g: by default median 1.3x, up to 4.5x (FMVSS 126's largest
     amplitude at 80 km/h is about 4.2x), so most episodes push past the grip limit; capped at
     540 deg at the wheel and at the steering wheel's end stop (``steering_ratio x
     road_wheel_angle_max``; a multisine's four components, each up to half that amplitude, may
@@ -82,6 +86,9 @@ class Curriculum:
         mu g [-]
     :param steer_level_skew: exponent of the amplitude draw (1: uniform; > 1: more small
         amplitudes) [-]
+    :param profile_shares: the shares of the seven driver-input kinds, in the order of
+        :data:`PROFILES` (straight, fast ramp-step, slow ramp, sine, sine with dwell, one-period
+        sine, multisine); each in [0, 1], summing to 1 (within 1e-9)
     :param randomize_mass: relative half-range of the mass [-]
     :param randomize_inertia: relative half-range of the yaw inertia [-]
     :param randomize_cg: CoG shift half-range [m]
@@ -101,8 +108,19 @@ class Curriculum:
     randomize_stiffness: float = 0.2
     steer_level: tuple[float, float] = (0.2, 4.5)
     steer_level_skew: float = 2.0
+    profile_shares: tuple[float, ...] = DEFAULT_PROFILE_SHARES
 
     def __post_init__(self) -> None:
+        shares = self.profile_shares
+        if not isinstance(shares, tuple | list) or len(shares) != len(PROFILES):
+            raise ValueError(
+                f"profile_shares={shares!r} must list {len(PROFILES)} shares, one per driver-input kind {PROFILES}"
+            )
+        for name, share in zip(PROFILES, shares):
+            check_range(f"profile_shares[{name}]", share, 0.0, 1.0)
+        if abs(math.fsum(shares) - 1.0) > 1.0e-9:
+            raise ValueError(f"profile_shares={tuple(shares)!r} must sum to 1 (they sum to {math.fsum(shares)!r})")
+        object.__setattr__(self, "profile_shares", tuple(float(x) for x in shares))
         for name, (lo, hi), low, high in (
             ("speed_kmh", self.speed_kmh, 20.0, 200.0), ("mu", self.mu, 0.1, 1.5),
             ("steer_level", self.steer_level, 0.0, 10.0),
@@ -142,6 +160,10 @@ class Curriculum:
         c[CU_LEVEL_MIN] = self.steer_level[0]
         c[CU_LEVEL_MAX] = self.steer_level[1]
         c[CU_LEVEL_SKEW] = self.steer_level_skew
+        acc = 0.0
+        for j, share in enumerate(self.profile_shares[:-1]):  # the default gives 0.05, 0.25, ..., 0.8 exactly
+            acc += float(share)
+            c[CU_PROFILE + j] = acc
         return c
 
 
@@ -227,23 +249,23 @@ def _draw_scenario(key: np.int64, ep: np.int64, cu: np.ndarray, pn: np.ndarray, 
         s[M.S_COAST] = t_start
     s[M.S_AMP] = amp
     c = u(0)
-    if c < 0.05:
+    if c < cu[CU_PROFILE]:
         s[M.S_KIND] = M.K_CONST
         s[M.S_AMP] = 0.0
-    elif c < 0.25:
+    elif c < cu[CU_PROFILE + 1]:
         s[M.S_KIND] = M.K_RAMP_STEP
         s[M.S_RATE] = math.radians(200.0 + 300.0 * u(12))
-    elif c < 0.35:
+    elif c < cu[CU_PROFILE + 2]:
         s[M.S_KIND] = M.K_RAMP_STEP
         s[M.S_RATE] = math.radians(10.0 + 40.0 * u(12))
-    elif c < 0.5:
+    elif c < cu[CU_PROFILE + 3]:
         s[M.S_KIND] = M.K_SINE
         s[M.S_FREQ] = 0.2 + 1.3 * u(13)
-    elif c < 0.65:
+    elif c < cu[CU_PROFILE + 4]:
         s[M.S_KIND] = M.K_SWD
         s[M.S_FREQ] = 0.5 + 0.4 * u(13)
         s[M.S_DWELL] = 0.5 * u(15) + 0.25
-    elif c < 0.8:
+    elif c < cu[CU_PROFILE + 5]:
         s[M.S_KIND] = M.K_SINGLE_SINE
         s[M.S_FREQ] = 0.3 + 0.7 * u(13)
     else:

@@ -1,4 +1,5 @@
-"""The training curriculum's steering-amplitude draw (``Curriculum.steer_level``)."""
+"""The training curriculum's draws: the steering amplitude (``Curriculum.steer_level``) and the
+shares of the driver-input kinds (``Curriculum.profile_shares``)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import numpy as np
 import pytest
 
 from fourws_gym import maneuvers as M
-from fourws_gym.curriculum import Curriculum, sample_scenario
+from fourws_gym.curriculum import CU_PROFILE, DEFAULT_PROFILE_SHARES, PROFILES, Curriculum, sample_scenario
 from fourws_gym.params import load_vehicle
 from fourws_gym.physics.common import GRAVITY
 from fourws_gym.scenarios import steer_for_lateral_accel_deg
@@ -55,6 +56,62 @@ def test_steer_level_range_and_skew() -> None:
 def test_bad_steer_level_is_a_clear_error(kwargs: dict, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         Curriculum(**kwargs)
+
+
+# ---- the shares of the driver-input kinds ----------------------------------------------------
+
+_KIND_OF = {  # PROFILES order; the two ramp kinds share K_RAMP_STEP and differ by their rate
+    "straight": M.K_CONST, "sine": M.K_SINE, "sine_with_dwell": M.K_SWD, "single_sine": M.K_SINGLE_SINE,
+    "multisine": M.K_MULTISINE,
+}
+
+
+def _kind_shares(cu: Curriculum, n: int = 4000) -> dict[str, float]:
+    row, pn = cu.to_array(False), SEDAN.to_array()
+    s = np.zeros(M.NSC)
+    names = []
+    for ep in range(n):
+        sample_scenario(np.int64(11), np.int64(ep), row, pn, s)
+        kind = int(s[M.S_KIND])
+        if kind == M.K_RAMP_STEP:
+            names.append("fast_ramp" if s[M.S_RATE] >= math.radians(200.0) - 1e-12 else "slow_ramp")
+        else:
+            names.append(next(k for k, v in _KIND_OF.items() if v == kind))
+    return {name: names.count(name) / n for name in PROFILES}
+
+
+def test_profile_shares_default_is_the_documented_mix() -> None:
+    got = _kind_shares(Curriculum())
+    for name, want in zip(PROFILES, DEFAULT_PROFILE_SHARES):
+        assert abs(got[name] - want) < 3.0 * math.sqrt(want * (1.0 - want) / 4000) + 1e-9, (name, got[name], want)
+
+
+def test_profile_shares_choose_the_kinds() -> None:
+    swd = Curriculum(profile_shares=(0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0))
+    assert _kind_shares(swd, 500)["sine_with_dwell"] == 1.0
+    mix = _kind_shares(Curriculum(profile_shares=(0.0, 0.5, 0.0, 0.0, 0.5, 0.0, 0.0)))
+    assert abs(mix["fast_ramp"] - 0.5) < 0.03 and abs(mix["sine_with_dwell"] - 0.5) < 0.03
+    assert mix["straight"] == mix["multisine"] == 0.0
+
+
+def test_the_default_shares_keep_the_draws_of_the_fixed_thresholds() -> None:
+    """The kernel's thresholds for the default shares are the literals the draw used before the
+    knob (0.05, 0.25, 0.35, 0.5, 0.65, 0.8), so every default episode is drawn as before."""
+    row = Curriculum().to_array(False)
+    assert row[CU_PROFILE : CU_PROFILE + 6].tolist() == [0.05, 0.25, 0.35, 0.5, 0.65, 0.8]
+
+
+@pytest.mark.parametrize(
+    ("shares", "match"),
+    [
+        ((0.5, 0.5), "must list 7 shares"),
+        ((0.2, 0.2, 0.2, 0.2, 0.2, 0.2, -0.2), r"profile_shares\[multisine\]"),
+        ((0.2, 0.2, 0.2, 0.2, 0.2, 0.2, 0.2), "must sum to 1"),
+    ],
+)
+def test_bad_profile_shares_are_a_clear_error(shares: tuple, match: str) -> None:  # type: ignore[type-arg]
+    with pytest.raises(ValueError, match=match):
+        Curriculum(profile_shares=shares)
 
 
 # ---- issue 21: the driver's steer never passes the steering wheel's end stop -----------------
