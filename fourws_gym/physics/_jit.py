@@ -6,8 +6,9 @@ Python layers can raise on them instead of computing with garbage.
 numba's on-disk cache checks only the source file of each compiled function, not the files
 of the kernels it calls: after an edit of ``physics/vehicle.py`` the cached task kernel would
 still run the old plant. So the first import compares a fingerprint of every source file of
-the package (names, sizes, modification times) with the one stored beside the caches and,
-when they differ, deletes the package's numba caches before anything compiles.
+the package (names, sizes, modification times) and of the fast-math setting with the one
+stored beside the caches and, when they differ, deletes the package's numba caches before
+anything compiles.
 """
 
 from __future__ import annotations
@@ -38,6 +39,9 @@ _PKG = Path(__file__).resolve().parent.parent
 
 def _fingerprint() -> str:
     h = hashlib.sha256()
+    # numba's cache index does not tell the fast-math setting apart: toggling FOURWS_FASTMATH
+    # must not load kernels compiled under the other setting
+    h.update(f"fastmath={sorted(FASTMATH) if FASTMATH else False};".encode())
     for path in sorted(_PKG.rglob("*.py")):
         st = path.stat()
         h.update(f"{path.relative_to(_PKG)}:{st.st_size}:{st.st_mtime_ns};".encode())
