@@ -189,8 +189,8 @@ def _cap_steering(s: np.ndarray, pn: np.ndarray) -> None:
     Above the critical speed of an oversteering car 1 + K v^2 < 0 (no steady state): the steer
     for mu g has the wrong sign and min(level x it, 540 deg) no bound on its magnitude, which
     this cap gives. (Kept apart from the draw, which the cap never touches on the default cars,
-    so that their draws keep every bit: the kernels' fast-math reassociates a changed
-    expression.)"""
+    so that their draws keep every bit: with ``FOURWS_FASTMATH=1`` the kernels' fast-math
+    reassociates a changed expression.)"""
     amp = s[M.S_AMP]
     stop = min(M.steering_wheel_stop(pn), math.radians(540.0))
     if abs(amp) <= stop:

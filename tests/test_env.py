@@ -5,10 +5,12 @@ from __future__ import annotations
 import copy
 import inspect
 import math
+import os
 import pickle
 import subprocess
 import sys
 import warnings
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -491,7 +493,7 @@ def test_the_parallel_step_gives_the_same_trajectories_with_one_or_two_threads()
     rows: observations, rewards, infos and autoresets are bit for bit those of one thread
     (and of the serial kernel below the threshold, sub-env by sub-env).
 
-    Both kernels compiled in this process (tests/conftest.py): with the fast-math flags, a
+    Both kernels compiled in this process (tests/conftest.py): with FOURWS_FASTMATH=1, a
     process that loaded some of their callees from numba's cache and compiled others can
     round one sub-env in a few hundred differently in the last bit (docs/performance.md)."""
     import numba
@@ -552,3 +554,38 @@ def test_step_active_and_copy_rows_continue_a_sub_env_exactly() -> None:
         env.step_active(a, active, info_keys=("nope",))
     with pytest.raises(ValueError, match=r"dst indices must be in \[0, 4\)"):
         env.copy_rows([0], [4])
+
+
+_HASH_RUN = """
+import hashlib, numpy as np
+from fourws_gym.envs.vector_env import FourWSVectorEnv
+h = hashlib.sha256()
+for veh in ("sedan", "4wdev"):
+    env = FourWSVectorEnv(300, vehicle=veh, scenario="random", randomize_vehicle=True, actuators="front_rear")
+    env.reset(seed=1000)
+    rng = np.random.default_rng(0)
+    for k in range(40):
+        obs, rew, *_ = env.step(rng.uniform(-1, 1, (300, 2)).astype(np.float32))
+        h.update(obs.tobytes()); h.update(rew.tobytes())
+print(h.hexdigest())
+"""
+
+
+@pytest.mark.slow
+def test_a_process_gives_the_same_bits_with_its_kernels_compiled_or_loaded_from_the_cache(tmp_path: Path) -> None:
+    """Strict IEEE kernels: a run of the parallel vector env hashes the same in a process that
+    compiles every kernel (FOURWS_NUMBA_CACHE=0) as in one that loads them from numba's on-disk
+    cache, and on one numba thread. (With the former fast-math default the cached process's EKF
+    observations differed in the last bit: docs/performance.md.)"""
+    env = {k: v for k, v in os.environ.items() if k not in ("FOURWS_NUMBA_CACHE", "NUMBA_NUM_THREADS")}
+
+    def run(**extra: str) -> str:
+        out = subprocess.run([sys.executable, "-c", _HASH_RUN], env={**env, **extra}, cwd=tmp_path,
+                             capture_output=True, text=True, timeout=600, check=True)
+        return out.stdout.strip()
+
+    first = run()  # loads the kernels from the cache, or compiles them into it
+    fresh = run(FOURWS_NUMBA_CACHE="0")
+    cached_one_thread = run(NUMBA_NUM_THREADS="1")  # loads them
+    assert first == fresh == cached_one_thread
+

@@ -155,21 +155,22 @@ def controller_row(
 
 
 # The kernel is compiled strict (no fast-math flags), so that its arithmetic is numpy's,
-# operation for operation. One piece of the numpy law runs through numba's fast-math array code
-# instead: lateral_capacity_array calls the jitted friction_reduction on arrays, whose
-# 1 - q^2 is contracted into one fused multiply-add. It matters: the brush inverse is
-# ill-conditioned where the demanded force reaches the capacity (d/dq (1 - q)^(1/3) is unbounded
-# as q -> 1), and there one ulp of the capacity moves the feedforward by up to ~1e-6 rad. So the
-# kernel calls friction_reduction as a separately compiled function with the project's flags,
-# which gives the array code's bits. (The saturation angles and the UniTire inverse also come
-# from fast-math array code in the numpy law; they are well-conditioned, and the strict inlined
-# helpers agree with them to a few ulps.)
+# operation for operation. One piece of the numpy law runs through numba's array code instead:
+# lateral_capacity_array calls the jitted friction_reduction on arrays, compiled with the
+# project's flags (physics/_jit.py: strict by default; with FOURWS_FASTMATH=1 its 1 - q^2 is
+# contracted into one fused multiply-add). It matters: the brush inverse is ill-conditioned
+# where the demanded force reaches the capacity (d/dq (1 - q)^(1/3) is unbounded as q -> 1),
+# and there one ulp of the capacity moves the feedforward by up to ~1e-6 rad. So the kernel
+# calls friction_reduction as a separately compiled function with the project's flags, which
+# gives the array code's bits under either setting. (The saturation angles and the UniTire
+# inverse also come from numba's array code in the numpy law; they are well-conditioned, and
+# the strict inlined helpers agree with them to a few ulps.)
 
 
 @jit
 def _friction_reduction_fm(fx: float, fz: float, mu: float) -> float:
-    """:func:`~fourws_gym.physics.common.friction_reduction` with the project's fast-math flags,
-    as ``lateral_capacity_array`` computes it."""
+    """:func:`~fourws_gym.physics.common.friction_reduction` with the project's flags (strict
+    unless ``FOURWS_FASTMATH=1``), as ``lateral_capacity_array`` computes it."""
     return friction_reduction(fx, fz, mu)
 
 

@@ -1,7 +1,7 @@
-"""The one numba decorator every kernel uses: cached, with IEEE-safe fast-math flags.
+"""The one numba decorator every kernel uses: cached, strict IEEE arithmetic by default.
 
-``fastmath`` omits ``nnan``/``ninf`` on purpose: NaN and inf must propagate so that the
-Python layers can raise on them instead of computing with garbage.
+``FOURWS_FASTMATH=1`` turns on the fast-math flags ``nsz, arcp, contract, reassoc`` (never
+``nnan``/``ninf``: NaN and inf must propagate so that the Python layers can raise on them).
 
 numba's on-disk cache checks only the source file of each compiled function, not the files
 of the kernels it calls: after an edit of ``physics/vehicle.py`` the cached task kernel would
@@ -23,9 +23,12 @@ from numba import njit
 
 F = TypeVar("F", bound=Callable[..., Any])
 
-# FOURWS_FASTMATH=0 compiles strict IEEE (for debugging; cached separately by numba)
+# Strict IEEE by default. FOURWS_FASTMATH=1 compiles with the flags nsz, arcp, contract, reassoc
+# (no measurable speed-up on the env step, and with them a kernel's last bits depend on numba's
+# cache history: a process that loaded a kernel from the cache and one that compiled it
+# disagreed in the last bit of the EKF's observations, while strict kernels agree)
 FASTMATH: set[str] | bool = (
-    {"nsz", "arcp", "contract", "reassoc"} if os.environ.get("FOURWS_FASTMATH", "1") == "1" else False
+    {"nsz", "arcp", "contract", "reassoc"} if os.environ.get("FOURWS_FASTMATH", "0") == "1" else False
 )
 # FOURWS_NUMBA_CACHE=0 (read once, at the first import): this process compiles every kernel
 # itself and loads none from numba's on-disk cache. With the fast-math flags a kernel's machine
@@ -41,7 +44,7 @@ def _fingerprint() -> str:
     h = hashlib.sha256()
     # numba's cache index does not tell the fast-math setting apart: toggling FOURWS_FASTMATH
     # must not load kernels compiled under the other setting
-    h.update(f"fastmath={sorted(FASTMATH) if FASTMATH else False};".encode())
+    h.update(f"fastmath={sorted(FASTMATH) if isinstance(FASTMATH, set) else FASTMATH};".encode())
     for path in sorted(_PKG.rglob("*.py")):
         st = path.stat()
         h.update(f"{path.relative_to(_PKG)}:{st.st_size}:{st.st_mtime_ns};".encode())

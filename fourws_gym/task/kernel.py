@@ -322,9 +322,9 @@ def env_step_parallel(
 ) -> bool:
     """:func:`env_step_rows` over every env in blocks of :data:`BLOCK` rows on numba's
     threads: the same results whatever the number of threads (every row is computed by the
-    same code from its own arrays), and those of :func:`env_step` when both were compiled in
-    one process (with the fast-math flags, a kernel compiled beside callees loaded from numba's
-    cache can round differently in the last bit; ``FOURWS_NUMBA_CACHE`` in physics/_jit.py)."""
+    same code from its own arrays), and those of :func:`env_step` (with ``FOURWS_FASTMATH=1``
+    only when both were compiled in one process: a fast-math kernel's last bits depend on
+    numba's cache history; physics/_jit.py)."""
     n = action.shape[0]
     nb = (n + BLOCK - 1) // BLOCK
     ok = np.ones(nb, dtype=np.bool_)
