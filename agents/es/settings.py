@@ -90,42 +90,15 @@ class ESSettings:
         check_int("stats_episodes", self.stats_episodes, 1, 1 << 16)
         check_range("cvar_fraction", self.cvar_fraction, 0.0, 1.0, low_inclusive=False)
         check_range("cvar_weight", self.cvar_weight, 0.0, 1.0)
-        if self.residual_gate is not None:
-            if len(self.residual_gate) != 2:
-                raise ValueError(f"residual_gate={self.residual_gate!r} must be (margin_full, margin_off)")
-            check_range("residual_gate[0]", self.residual_gate[0], -1.0, 1.0)
-            check_range("residual_gate[1]", self.residual_gate[1], -1.0, 1.0)
-            if not self.residual_gate[0] < self.residual_gate[1]:
-                raise ValueError(
-                    f"residual_gate={tuple(self.residual_gate)!r} must be (margin_full, margin_off) "
-                    "with margin_full < margin_off"
-                )
-        if self.yaw_error_gate is not None:
-            if self.residual_gate is None:
-                raise ValueError("yaw_error_gate needs residual_gate (it widens the margin gate)")
-            if len(self.yaw_error_gate) != 2:
-                raise ValueError(f"yaw_error_gate={self.yaw_error_gate!r} must be (error_off, error_full) [rad/s]")
-            check_range("yaw_error_gate[0]", self.yaw_error_gate[0], 0.0, 10.0)
-            check_range("yaw_error_gate[1]", self.yaw_error_gate[1], 0.0, 10.0)
-            if not self.yaw_error_gate[0] < self.yaw_error_gate[1]:
-                raise ValueError(
-                    f"yaw_error_gate={tuple(self.yaw_error_gate)!r} must be (error_off, error_full) "
-                    "with error_off < error_full"
-                )
-        if self.innovation_gate is not None:
-            if self.residual_gate is None:
-                raise ValueError("innovation_gate needs residual_gate (it widens the margin gate)")
-            if len(self.innovation_gate) != 2:
-                raise ValueError(
-                    f"innovation_gate={self.innovation_gate!r} must be (innovation_off, innovation_full) [m/s^2]"
-                )
-            check_range("innovation_gate[0]", self.innovation_gate[0], 0.0, 10.0)
-            check_range("innovation_gate[1]", self.innovation_gate[1], 0.0, 10.0)
-            if not self.innovation_gate[0] < self.innovation_gate[1]:
-                raise ValueError(
-                    f"innovation_gate={tuple(self.innovation_gate)!r} must be (innovation_off, "
-                    "innovation_full) with innovation_off < innovation_full"
-                )
+        _check_pair("residual_gate", self.residual_gate, ("margin_full", "margin_off"), -1.0, 1.0, "")
+        for name, names, unit in (
+            ("innovation_gate", ("innovation_off", "innovation_full"), " [m/s^2]"),
+            ("yaw_error_gate", ("error_off", "error_full"), " [rad/s]"),
+        ):
+            pair = getattr(self, name)
+            if pair is not None and self.residual_gate is None:
+                raise ValueError(f"{name} needs residual_gate (it widens the margin gate)")
+            _check_pair(name, pair, names, 0.0, 10.0, unit)
 
     @property
     def population(self) -> int:
@@ -135,3 +108,19 @@ class ESSettings:
 def settings(algo_kwargs: dict[str, Any], where: str = "algo_kwargs") -> ESSettings:
     """The validated :class:`ESSettings` of a config's ``algo_kwargs`` (unknown keys raise)."""
     return from_dict(ESSettings, algo_kwargs, where)
+
+
+def _check_pair(
+    name: str, pair: tuple[float, float] | None, names: tuple[str, str], low: float, high: float, unit: str
+) -> None:
+    """A gate's (lower, upper) pair: two values in [low, high], the first below the second."""
+    if pair is None:
+        return
+    if len(pair) != 2:
+        raise ValueError(f"{name}={pair!r} must be ({names[0]}, {names[1]}){unit}")
+    check_range(f"{name}[0]", pair[0], low, high)
+    check_range(f"{name}[1]", pair[1], low, high)
+    if not pair[0] < pair[1]:
+        raise ValueError(
+            f"{name}={tuple(pair)!r} must be ({names[0]}, {names[1]}) with {names[0]} < {names[1]}"
+        )

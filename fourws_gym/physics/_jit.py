@@ -24,9 +24,9 @@ from numba import njit
 F = TypeVar("F", bound=Callable[..., Any])
 
 # Strict IEEE by default. FOURWS_FASTMATH=1 compiles with the flags nsz, arcp, contract, reassoc
-# (no measurable speed-up on the env step, and with them a kernel's last bits depend on numba's
-# cache history: a process that loaded a kernel from the cache and one that compiled it
-# disagreed in the last bit of the EKF's observations, while strict kernels agree)
+# (4-8 % faster on the vector env, but with them a kernel's last bits depend on numba's cache
+# history: a process that loaded a kernel from the cache and one that compiled it disagreed in
+# the last bit of the EKF's observations, while strict kernels agree; docs/performance.md)
 FASTMATH: set[str] | bool = (
     {"nsz", "arcp", "contract", "reassoc"} if os.environ.get("FOURWS_FASTMATH", "0") == "1" else False
 )
