@@ -8,16 +8,21 @@ import os
 import numpy as np
 import pytest
 
-# This process compiles every kernel itself (none from numba's on-disk cache), so that kernels
-# compared in-process were compiled alike (fourws_gym/physics/_jit.py, CACHE). The variable is
-# read once, at the first import, and removed again so that the subprocesses the tests start
-# use the cache as a user's process does.
-os.environ["FOURWS_NUMBA_CACHE"] = "0"
-import fourws_gym
-from fourws_gym.params import VehicleParams, load_vehicle
+# With the strict IEEE kernels (the default) a kernel loaded from numba's on-disk cache gives
+# the bits of one compiled in the process (tests/test_env.py checks it in subprocesses), so the
+# suite uses the cache like a user's process: each kernel is compiled once, by whichever test
+# (or subprocess) needs it first. With FOURWS_FASTMATH=1 the bits depend on the cache history,
+# so this process then compiles every kernel itself (FOURWS_NUMBA_CACHE=0, read once at the
+# first import and removed again, so that the subprocesses the tests start still use the cache).
+_FASTMATH = os.environ.get("FOURWS_FASTMATH", "0") == "1"
+if _FASTMATH:
+    os.environ["FOURWS_NUMBA_CACHE"] = "0"
+import fourws_gym  # noqa: E402
+from fourws_gym.params import VehicleParams, load_vehicle  # noqa: E402
 
-del os.environ["FOURWS_NUMBA_CACHE"]
-assert not fourws_gym.physics._jit.CACHE, "fourws_gym was imported before tests/conftest.py"
+if _FASTMATH:
+    del os.environ["FOURWS_NUMBA_CACHE"]
+    assert not fourws_gym.physics._jit.CACHE, "fourws_gym was imported before tests/conftest.py"
 
 
 @pytest.fixture(scope="session")

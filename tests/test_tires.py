@@ -431,8 +431,10 @@ def test_unitire_force_opposes_the_slip_at_any_slip_angle(alpha_deg: float) -> N
 
 def test_brush_slip_for_force_scalar_is_the_array_inverse_bit_for_bit() -> None:
     """The scalar kernel of brush_slip_for_force (the compiled baselines' feedforward), compiled
-    strict, gives the array function's bits: zero force, forces beyond the capacity, a tiny
-    capacity; and it inverts the brush force below the capacity."""
+    strict, gives the array function's bits (zero force, forces beyond the capacity, a tiny
+    capacity); both equal the closed form evaluated in numpy to a few ulp (numpy's SIMD
+    cbrt/arctan on AVX-512 CPUs differ from libm's in the last bit, so not bit for bit); and the
+    result inverts the brush force below the capacity."""
     from fourws_gym.physics._jit import jit
 
     @jit(strict=True)
@@ -449,7 +451,19 @@ def test_brush_slip_for_force_scalar_is_the_array_inverse_bit_for_bit() -> None:
     c = rng.uniform(2.0e4, 2.0e5, n)
     out = np.empty(n)
     scalar(fy, cap, c, out)
-    np.testing.assert_array_equal(out, T.brush_slip_for_force(fy, cap, c))
+    arr = T.brush_slip_for_force(fy, cap, c)
+    np.testing.assert_array_equal(out, arr)
+    assert T.brush_slip_for_force(fy[5:6].reshape(1, 1), cap[5], c[5]).shape == (1, 1)
+    assert float(T.brush_slip_for_force(float(fy[30]), float(cap[30]), float(c[30]))) == out[30]
+    d = np.maximum(cap, 1.0e-9)
+    closed = -np.sign(fy) * np.arctan(3.0 * d / c * (1.0 - np.cbrt(1.0 - np.minimum(np.abs(fy) / d, 1.0))))
+    # a last-bit difference in cbrt is amplified by 1 - cbrt(1 - q) for small q: bound the
+    # difference by a few ulp of z_s (|d arctan / dz| <= 1) and of the result
+    eps = np.finfo(float).eps
+    assert np.all(np.abs(out - closed) <= 4.0 * eps * (3.0 * d / c + np.abs(closed)))
+    assert np.all(out[10:20] == 0.0)
+    beyond = (np.abs(fy) >= cap) & (fy != 0.0)
+    np.testing.assert_allclose(np.abs(out[beyond]), np.arctan(3.0 * d[beyond] / c[beyond]), rtol=2.0 * eps, atol=0.0)
     inside = np.abs(fy) < 0.999 * cap
     # F(alpha(F)) = F below the capacity, with the capacity as mu F_z (kappa = 1)
     back = T.brush_lateral_force(out[inside], cap[inside], 1.0, c[inside])

@@ -35,7 +35,8 @@ FASTMATH: set[str] | bool = (
 # code depends on whether its callees were compiled in the same process (LLVM inlines them
 # and may fuse or reorder arithmetic across the call) or loaded from the cache (a plain call),
 # so two kernels that compute the same rows agree bit for bit only in a process that compiled
-# both the same way; the test suite compares kernels in-process and sets this (tests/conftest.py).
+# both the same way; the test suite sets this when it runs with FOURWS_FASTMATH=1
+# (tests/conftest.py). Strict kernels give the same bits either way.
 CACHE: bool = os.environ.get("FOURWS_NUMBA_CACHE", "1") != "0"
 _PKG = Path(__file__).resolve().parent.parent
 

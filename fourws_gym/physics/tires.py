@@ -224,6 +224,12 @@ def _unitire_arr(sx, alpha, fz, mu, kx, ky, e, outx, outy):
 
 
 @jit
+def _brush_slip_arr(fy, capacity, c, out):
+    for i in range(out.size):
+        out.flat[i] = brush_slip_for_force_scalar(fy.flat[i], capacity.flat[i], c.flat[i])
+
+
+@jit
 def _unitire_slip_arr(fx, fz, mu, kx, e, out):
     for i in range(out.size):
         out.flat[i] = unitire_slip_scalar(fx.flat[i], fz.flat[i], mu.flat[i], kx.flat[i], e.flat[i])
@@ -349,11 +355,18 @@ def brush_slip_for_force(
     :param capacity: mu F_z kappa [N], > 0
     :param c: cornering stiffness [N/rad], > 0
     """
-    fy_ = np.asarray(fy, dtype=np.float64)
-    d = np.maximum(np.asarray(capacity, dtype=np.float64), 1.0e-9)
-    zs = 3.0 * d / np.asarray(c, dtype=np.float64)
-    q = np.minimum(np.abs(fy_) / d, 1.0)
-    return -np.sign(fy_) * np.arctan(zs * (1.0 - np.cbrt(1.0 - q)))
+    # through the scalar kernel (libm's cbrt and atan), not numpy's ufuncs: on CPUs with
+    # AVX-512 numpy's SIMD cbrt/arctan differ from libm in the last bit, and the compiled
+    # baselines call the scalar kernel
+    fy_, cap_, c_ = (
+        np.atleast_1d(np.array(a, dtype=np.float64, copy=True, order="C"))
+        for a in np.broadcast_arrays(
+            np.asarray(fy, dtype=np.float64), np.asarray(capacity, dtype=np.float64), np.asarray(c, dtype=np.float64)
+        )
+    )
+    out = np.empty_like(fy_)
+    _brush_slip_arr(fy_, cap_, c_, out)
+    return out.reshape(_shape(fy, capacity, c))
 
 
 def unitire_forces(
