@@ -123,8 +123,6 @@ def forked_rollouts(
         g = gate_values(obs[:E], gate_row)
         fork = (g > 0.0) & ~forked & ~done[:E]
         if fork.any():
-            src = np.repeat(np.flatnonzero(fork), P - 1)
-            dst = (members[None, :] + np.flatnonzero(fork)[:, None]).ravel()
             src = np.tile(np.flatnonzero(fork), P - 1)
             dst = (members[:, None] + np.flatnonzero(fork)[None, :]).ravel()
             raw.copy_rows(src, dst)
@@ -175,8 +173,6 @@ def fitness_of_rollouts(
 ) -> dict[str, np.ndarray]:
     """Score :func:`forked_rollouts`' rows of P members x E episodes."""
     return _fitness_of(r["rew"], r["cost"], r["steps"], r["spin"], P, E, s, objective, float(r["simulated"]))
-
-
 
 
 def member_fitness(episode_fitness: np.ndarray, cvar_fraction: float = 1.0, cvar_weight: float = 1.0) -> np.ndarray:
