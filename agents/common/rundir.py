@@ -68,6 +68,23 @@ def new_run_dir(root: Path, env_id: str, algo: str, seed: int) -> Path:
     return run
 
 
+def cpu_model() -> str:
+    """The CPU's model name (Linux: ``/proc/cpuinfo``; elsewhere ``platform.processor()``), or
+    "unknown"."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def machine() -> dict[str, Any]:
+    """The machine a session runs on: platform, usable CPUs and the CPU's model."""
+    return {"platform": platform.platform(), "cpus": os.cpu_count(), "cpu": cpu_model()}
+
+
 def versions() -> dict[str, str]:
     """Versions of Python and of the distributions a run depends on (by distribution name)."""
     from importlib.metadata import PackageNotFoundError, version
@@ -167,7 +184,7 @@ class SessionRecord:
             "wall_clock_s": 0.0,
             "ended": False,
             "versions": versions(),
-            "machine": {"platform": platform.platform(), "cpus": os.cpu_count()},
+            "machine": machine(),
         })
         self._lock = threading.Lock()
         self._write(meta)

@@ -28,7 +28,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
 import subprocess
 import sys
@@ -40,7 +39,7 @@ from typing import Any
 
 from agents.common.cli import add_out, add_seeds, parser, run_main
 from agents.common.objective import Objective
-from agents.common.rundir import atomic_write_text
+from agents.common.rundir import atomic_write_text, machine
 from agents.eval.heldout import heldout_figures
 from agents.eval.report import PASSIVE, REFERENCE, criteria_met, evaluate_goals, read_bounds
 from agents.loading import load_agent
@@ -251,6 +250,13 @@ def collect(entries: Sequence[Entry], seeds: Sequence[int], out: Path) -> dict[s
     return rows
 
 
+def _machine_text(m: dict[str, Any]) -> str:
+    """"2 CPUs (AMD EPYC), Linux-..." from a run's ``meta.json`` machine record (runs recorded
+    before the CPU model was: without it)."""
+    cpu = f" ({m['cpu']})" if m.get("cpu") else ""
+    return f"{m['cpus']} CPUs{cpu}, {m['platform']}"
+
+
 def write(rows: dict[str, list[dict[str, Any]]], entries: Sequence[Entry], out: Path, command: str) -> Path:
     """``leaderboard.md`` and ``leaderboard.json`` in ``out``."""
     machines = {json.dumps(r["training"]["machine"], sort_keys=True) for rs in rows.values() for r in rs
@@ -269,9 +275,8 @@ def write(rows: dict[str, list[dict[str, Any]]], entries: Sequence[Entry], out: 
         "",
         *build_table(rows, entries),
         "",
-        "Training machine: " + ("; ".join(
-            f"{json.loads(m)['cpus']} CPUs, {json.loads(m)['platform']}" for m in sorted(machines)) or "-")
-        + f". Evaluated on {platform.platform()}.",
+        "Training machine: " + ("; ".join(_machine_text(json.loads(m)) for m in sorted(machines)) or "-")
+        + f". Evaluated on {_machine_text(machine())}.",
         "",
     ]
     out.mkdir(parents=True, exist_ok=True)
