@@ -358,12 +358,7 @@ def brush_slip_for_force(
     # through the scalar kernel (libm's cbrt and atan), not numpy's ufuncs: on CPUs with
     # AVX-512 numpy's SIMD cbrt/arctan differ from libm in the last bit, and the compiled
     # baselines call the scalar kernel
-    fy_, cap_, c_ = (
-        np.atleast_1d(np.array(a, dtype=np.float64, copy=True, order="C"))
-        for a in np.broadcast_arrays(
-            np.asarray(fy, dtype=np.float64), np.asarray(capacity, dtype=np.float64), np.asarray(c, dtype=np.float64)
-        )
-    )
+    fy_, cap_, c_ = _prepare(("Fy", "capacity", "C"), fy, capacity, c)
     out = np.empty_like(fy_)
     _brush_slip_arr(fy_, cap_, c_, out)
     return out.reshape(_shape(fy, capacity, c))
